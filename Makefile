@@ -1,0 +1,41 @@
+# Two commands on a fresh machine: `make demo` and `make test`. Each creates or reuses .venv, installs the
+# package and the OS libraries it needs, and is safe to run twice.
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+# Python >= 3.12: a python3.12 on PATH, else pyenv's 3.12.1.
+PYTHON312 := $(shell command -v python3.12 >/dev/null 2>&1 && echo python3.12 || echo "env PYENV_VERSION=3.12.1 python3.12")
+STAMP := $(VENV)/.installed
+export MUJOCO_GL ?= egl
+export HF_HOME ?= $(CURDIR)/.cache/huggingface
+export HF_HUB_OFFLINE ?= 1
+export WANDB_MODE ?= offline
+export WANDB_DIR ?= $(CURDIR)/outputs/wandb
+export TOKENIZERS_PARALLELISM ?= false
+
+.PHONY: install demo test test-all lint bench clean-demo
+
+$(STAMP): pyproject.toml scripts/ensure_system_deps.sh
+	bash scripts/ensure_system_deps.sh
+	test -x $(PY) || $(PYTHON312) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(PY) -m usim.demo
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+test-all: $(STAMP)
+	$(PY) -m pytest -q -m ''
+
+lint: $(STAMP)
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
+
+bench: $(STAMP)
+	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done
