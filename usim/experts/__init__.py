@@ -1,0 +1,1 @@
+"""Ground-truth experts with noise injection (DART labels); see docs/usim_experts.md."""
