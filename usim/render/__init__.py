@@ -1,0 +1,23 @@
+"""USIM cameras and underwater optics: EGL offscreen rendering (RGB + depth from one render), per-channel
+Beer-Lambert attenuation with back-scatter, sunlight fading with depth, vehicle lamps, marine snow; plus
+the mp4 writer and frame composer everyone uses."""
+
+from usim.render.camera import CameraRenderer, camera_fovy_deg, camera_id, in_view, project_point
+from usim.render.optics import apply_underwater_optics, pixel_rays
+from usim.render.video import VideoWriter, best_codec, compose_frame
+from usim.render.water import JERLOV_TYPES, WaterParams
+
+__all__ = [
+    "JERLOV_TYPES",
+    "CameraRenderer",
+    "VideoWriter",
+    "WaterParams",
+    "apply_underwater_optics",
+    "best_codec",
+    "camera_fovy_deg",
+    "camera_id",
+    "compose_frame",
+    "in_view",
+    "pixel_rays",
+    "project_point",
+]

@@ -1,0 +1,248 @@
+"""Offscreen EGL cameras: RGB and depth from ONE MuJoCo render per camera, then underwater optics.
+
+`mujoco.Renderer` renders twice to get RGB and depth; here `mjv_updateScene -> mjr_render ->
+mjr_readPixels(rgb, depth)` returns both for the cost of one (REFERENCE §6). One `CameraRenderer` owns one
+GL context and one `mjvScene`; close it explicitly (or use it as a context manager).
+"""
+
+from __future__ import annotations
+
+import logging
+
+import mujoco
+import numpy as np
+
+from usim.render.optics import apply_underwater_optics, pixel_rays
+from usim.render.water import WaterParams
+
+log = logging.getLogger(__name__)
+
+
+def camera_id(model: mujoco.MjModel, camera_name: str | int) -> int:
+    """Camera index by name (or pass an index through); unknown names list the model's cameras."""
+    if isinstance(camera_name, (int, np.integer)):
+        if not 0 <= int(camera_name) < model.ncam:
+            raise ValueError(f"camera index {camera_name} out of range [0, {model.ncam})")
+        return int(camera_name)
+    cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera_name)
+    if cid < 0:
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
+        raise ValueError(f"unknown camera {camera_name!r}; cameras in this model: {names}")
+    return cid
+
+
+def camera_fovy_deg(model: mujoco.MjModel, cid: int, width: int, height: int) -> float:
+    """Vertical field of view the renderer uses (fovy, or the one implied by focal/sensorsize cameras)."""
+    sensor = model.cam_sensorsize[cid]
+    if sensor[1] > 0:  # camera given by focal length and sensor size (MJCF focal/sensorsize attributes)
+        fy = model.cam_intrinsic[cid][1]
+        return float(np.rad2deg(2.0 * np.arctan(0.5 * sensor[1] / fy)))
+    return float(model.cam_fovy[cid])
+
+
+def project_point(
+    model: mujoco.MjModel, data: mujoco.MjData, camera_name: str | int, point_world, width: int, height: int
+) -> tuple[float, float, float, float]:
+    """Pinhole projection of a world point: (u, v, forward, range); u right, v down, in pixels.
+
+    forward is the depth along the optical axis (<= 0: behind the camera, u and v are then nan). Uses
+    `data.cam_xpos/cam_xmat` (current after mj_forward/mj_step). MuJoCo cameras look along -z, y up.
+    """
+    cid = camera_id(model, camera_name)
+    p = np.asarray(point_world, dtype=np.float64).reshape(3)
+    R = data.cam_xmat[cid].reshape(3, 3)
+    local = R.T @ (p - data.cam_xpos[cid])
+    forward = float(-local[2])
+    dist = float(np.linalg.norm(local))
+    if forward <= 1e-9:
+        return float("nan"), float("nan"), forward, dist
+    f = 0.5 * height / np.tan(np.deg2rad(camera_fovy_deg(model, cid, width, height)) / 2.0)
+    u = 0.5 * width + f * local[0] / forward
+    v = 0.5 * height - f * local[1] / forward
+    return float(u), float(v), forward, dist
+
+
+def in_view(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    camera_name: str | int,
+    point_world,
+    width: int,
+    height: int,
+    max_range: float | None = None,
+) -> bool:
+    """Whether a world point projects inside the camera's image, in front of it (and within max_range).
+
+    Pure math (no rendering); occlusion is NOT checked.
+    """
+    u, v, forward, dist = project_point(model, data, camera_name, point_world, width, height)
+    if forward <= 1e-9 or (max_range is not None and dist > max_range):
+        return False
+    return bool(0.0 <= u < width and 0.0 <= v < height)
+
+
+class CameraRenderer:
+    """Renders named cameras of one model to uint8 images with underwater optics (one GL context)."""
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        width: int = 128,
+        height: int = 128,
+        shadows: bool = False,
+        reflections: bool = False,
+        skybox: bool = False,
+        max_geom: int = 10000,
+    ) -> None:
+        if width <= 0 or height <= 0:
+            raise ValueError(f"image size must be positive, got {width}x{height}")
+        self.model = model
+        self.width, self.height = int(width), int(height)
+        # the offscreen framebuffer must hold the image; growing it is a visual-only model setting
+        if model.vis.global_.offwidth < self.width:
+            model.vis.global_.offwidth = self.width
+        if model.vis.global_.offheight < self.height:
+            model.vis.global_.offheight = self.height
+        self._gl = None
+        self._ctx = None
+        self._gl = mujoco.GLContext(self.width, self.height)
+        self._gl.make_current()
+        self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
+        self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR  # reverse-Z, as mujoco.Renderer
+        self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(shadows)
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = int(reflections)
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = int(skybox)  # sky becomes back-scatter anyway
+        self.option = mujoco.MjvOption()
+        self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        self._depth = np.empty((self.height, self.width), dtype=np.float32)
+        self._rays: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}
+        self.render_calls = 0  # mjr_render calls so far (one per camera per frame)
+        near, _ = self.clip_planes()
+        if near > 0.05:
+            log.warning(
+                "near clip plane is %.3f m (znear %.4g x extent %.3g): objects closer than that vanish; "
+                "lower <visual><map znear=.../> in the model",
+                near,
+                model.vis.map.znear,
+                model.stat.extent,
+            )
+
+    # ------------------------------------------------------------------ geometry
+    def clip_planes(self) -> tuple[float, float]:
+        """(near, far) in metres: MuJoCo scales znear/zfar by the model extent."""
+        extent = float(self.model.stat.extent)
+        return float(self.model.vis.map.znear) * extent, float(self.model.vis.map.zfar) * extent
+
+    def _camera_rays(self, cid: int) -> tuple[np.ndarray, np.ndarray]:
+        fovy = camera_fovy_deg(self.model, cid, self.width, self.height)
+        cached = self._rays.get(cid)
+        if cached is None or cached[0] != fovy:
+            cached = (fovy, *pixel_rays(self.width, self.height, fovy))
+            self._rays[cid] = cached
+        return cached[1], cached[2]
+
+    def linearize_depth(self, buffer: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Reverse-Z depth buffer (1 at near, 0 at far) -> metric depth along the optical axis."""
+        near, far = self.clip_planes()
+        n, f = np.float32(near), np.float32(far)
+        c_coef = np.float32(-0.5) * (-(f + n) / (f - n)) - np.float32(0.5)
+        d_coef = np.float32(-0.5) * (-(np.float32(2) * f * n) / (f - n))
+        out = np.empty_like(buffer) if out is None else out
+        np.add(buffer, c_coef, out=out)
+        np.divide(d_coef, out, out=out)
+        return out
+
+    # ------------------------------------------------------------------ rendering
+    def render_raw(self, data: mujoco.MjData, camera_name: str | int) -> tuple[np.ndarray, np.ndarray]:
+        """One render of one camera: (rgb uint8 H x W x 3, metric depth float32 H x W along the axis).
+
+        The arrays are new (top row first); both come from the same `mjr_render`.
+        """
+        if self._ctx is None:
+            raise RuntimeError("CameraRenderer is closed")
+        cid = camera_id(self.model, camera_name)
+        self._gl.make_current()
+        self._cam.fixedcamid = cid
+        mujoco.mjv_updateScene(
+            self.model, data, self.option, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self.scene
+        )
+        mujoco.mjr_render(self._rect, self.scene, self._ctx)
+        self.render_calls += 1
+        mujoco.mjr_readPixels(self._rgb, self._depth, self._rect, self._ctx)
+        rgb = np.flipud(self._rgb).copy()  # OpenGL rows run bottom-up
+        depth = self.linearize_depth(np.flipud(self._depth))
+        return rgb, depth
+
+    def render(
+        self,
+        data: mujoco.MjData,
+        camera_names: list[str] | tuple[str, ...] | str,
+        water: WaterParams | None,
+        rng: np.random.Generator | None,
+        camera_depth_m: float | dict[str, float] | None = None,
+    ) -> dict[str, np.ndarray]:
+        """Render each named camera once and apply the water optics: {name: uint8 H x W x 3}.
+
+        water None returns the raw in-air render. camera_depth_m: the camera's depth below the surface
+        (one value, or one per camera); None uses each camera's own -z (z = 0 is the surface).
+        """
+        names = [camera_names] if isinstance(camera_names, str) else list(camera_names)
+        _, far = self.clip_planes()
+        images: dict[str, np.ndarray] = {}
+        for name in names:
+            rgb, depth = self.render_raw(data, name)
+            if water is None:
+                images[name] = rgb
+                continue
+            cid = camera_id(self.model, name)
+            if camera_depth_m is None:
+                cam_depth = -float(data.cam_xpos[cid][2])
+            elif isinstance(camera_depth_m, dict):
+                cam_depth = float(camera_depth_m[name])
+            else:
+                cam_depth = float(camera_depth_m)
+            ray, cos_axis = self._camera_rays(cid)
+            images[name] = apply_underwater_optics(
+                rgb,
+                depth,
+                water,
+                cam_depth,
+                rng,
+                ray_factor=ray,
+                cos_off_axis=cos_axis,
+                sky_mask=depth >= np.float32(far * 0.999),
+            )
+        return images
+
+    # ------------------------------------------------------------------ lifetime
+    def close(self) -> None:
+        """Free the MjrContext and the GL context now (EGL contexts leak if left to the GC)."""
+        if self._ctx is not None:
+            if self._gl is not None:
+                self._gl.make_current()
+            self._ctx.free()
+            self._ctx = None
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
+
+    @property
+    def closed(self) -> bool:
+        return self._ctx is None
+
+    def __enter__(self) -> CameraRenderer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: GL may already be gone
+            pass
