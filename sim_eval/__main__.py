@@ -1,0 +1,7 @@
+"""``python -m sim_eval policy=<dir|expert|random|tcp://host:port> tasks=all trials=paper out=results/<name>``."""
+
+import sys
+
+from .runner import main
+
+sys.exit(main())

@@ -1,0 +1,212 @@
+"""Closed-loop control in simulated time: ``chunk``, ``receding`` and ``async`` (REFERENCE §1, control loops).
+
+* ``chunk``    — infer, execute ``execute_steps`` actions (default: the whole chunk, 16 × 0.1 s = 1.6 s)
+  open loop, infer again (GR00T N1.5 / U0).
+* ``receding`` — infer at every 0.1 s step, execute the first action (pi0.5).
+* ``async``    — infer as fast as the policy can; while an inference is in flight the robot keeps applying
+  the previous action (OpenVLA). Observations exist only at control steps, so an inference starts at the
+  first step at which the policy is free, and its action is applied from the first step at or after
+  start + latency; latency is the inference's measured wall-clock time unless ``latency_ms`` fixes it.
+  Latency 0 makes ``async`` identical to ``receding``. The simulator never waits for the policy.
+
+``chunk`` and ``receding`` pause simulated time during inference, as the paper's synchronous loops do.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .config import CONTROL_MODES
+from .metrics import mean_target_distance, path_efficiency, spl_term
+from .policies import ACTION_DIM, BuiltinPolicy
+from .protocol import TrialJob
+
+DT = 0.1  # control period, s (10 Hz)
+
+
+@dataclass
+class LoopSettings:
+    mode: str = "auto"
+    execute_steps: int = 0  # chunk mode; 0 = policy.chunk_size
+    latency_ms: float = -1.0  # async mode; < 0 = measured
+    max_steps: int = 0  # 0 = until the env terminates or truncates
+    dt: float = DT
+
+
+@dataclass
+class Timers:
+    """Accumulated wall time per section; ``sim`` is env.reset/step, ``infer`` the policy's calls."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @contextmanager
+    def section(self, name: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
+
+    def add(self, name: str, seconds: float) -> None:
+        self.seconds[name] = self.seconds.get(name, 0.0) + seconds
+
+
+def resolve_mode(policy: Any, requested: str) -> str:
+    mode = getattr(policy, "control_mode", "chunk") if requested == "auto" else requested
+    if mode not in CONTROL_MODES:
+        raise ValueError(f"control mode {mode!r} is not one of {', '.join(CONTROL_MODES)}")
+    return mode
+
+
+def initial_action(env: Any) -> np.ndarray:
+    """What the robot applies before the first async inference lands: the env's hold command if it has one."""
+    hold = getattr(env.unwrapped, "hold_action", None)
+    if callable(hold):
+        return np.asarray(hold(), np.float32)
+    return np.zeros(ACTION_DIM, np.float32)
+
+
+def _env_timing(env: Any) -> dict[str, float]:
+    """The env's own cumulative section timers (e.g. physics/render), if it keeps any."""
+    timing = getattr(env.unwrapped, "timing", None)
+    return dict(timing) if isinstance(timing, dict) else {}
+
+
+class _Inference:
+    """Calls the policy the way its kind allows: ground truth for the expert, observations for the rest."""
+
+    def __init__(self, policy: Any, timers: Timers):
+        self.policy = policy
+        self.ground_truth = bool(getattr(policy, "needs_ground_truth", False))
+        self.timers = timers
+        self.count = 0
+        self.wall: list[float] = []
+
+    def __call__(self, obs: dict, info: dict) -> np.ndarray:
+        t0 = time.perf_counter()
+        if self.ground_truth:
+            chunk = np.asarray(self.policy.act(obs, info), np.float32)[None]
+        else:
+            chunk = np.asarray(self.policy.predict_action_chunk(obs), np.float32)
+        wall = time.perf_counter() - t0
+        self.timers.add("infer", wall)
+        self.count += 1
+        self.wall.append(wall)
+        if chunk.ndim == 1:
+            chunk = chunk[None]
+        if chunk.ndim != 2 or chunk.shape[1] != ACTION_DIM or chunk.shape[0] < 1:
+            raise ValueError(f"policy returned actions of shape {chunk.shape}; expected (H, {ACTION_DIM})")
+        return chunk
+
+
+def run_trial(
+    env: Any,
+    policy: Any,
+    job: TrialJob,
+    settings: LoopSettings,
+    frame_sink: Callable[[dict, dict], None] | None = None,
+) -> dict[str, Any]:
+    """Run one trial to termination; return its JSON-ready record (metrics inputs and timers included)."""
+    timers = Timers()
+    mode = resolve_mode(policy, settings.mode)
+    wall0 = time.perf_counter()
+    env_t0 = _env_timing(env)
+    with timers.section("sim"):
+        obs, info = env.reset(seed=job.seed)
+    instruction = obs.get("task", "")
+    policy.reset()
+    if isinstance(policy, BuiltinPolicy):
+        policy.begin_trial(env, obs, info, job.seed)
+    infer = _Inference(policy, timers)
+    n_exec = settings.execute_steps or int(getattr(policy, "chunk_size", 16))
+    fixed_latency = settings.latency_ms / 1000.0 if settings.latency_ms >= 0 else None
+
+    queue: list[np.ndarray] = []
+    current = initial_action(env)
+    pending: tuple[int, np.ndarray] | None = None  # async: (first step it applies at, action)
+    latencies: list[float] = []
+    distances: list[float] = [float(info.get("distance_to_target", float("nan")))]
+    stage = bool(info.get("stage_success", False))
+    failure = None
+    terminated = truncated = False
+    steps = 0
+    if frame_sink is not None:
+        with timers.section("video"):
+            frame_sink(obs, info)
+
+    while True:
+        if mode == "chunk":
+            if not queue:
+                queue = list(infer(obs, info)[:n_exec])
+            action = queue.pop(0)
+        elif mode == "receding":
+            action = infer(obs, info)[0]
+        else:  # async
+            if pending is not None and steps >= pending[0]:
+                current, pending = pending[1], None
+            if pending is None:
+                chunk = infer(obs, info)
+                latency = fixed_latency if fixed_latency is not None else infer.wall[-1]
+                latencies.append(latency)
+                delay = max(0, math.ceil(latency / settings.dt - 1e-9))
+                if delay == 0:
+                    current = chunk[0]
+                else:
+                    pending = (steps + delay, chunk[0])
+            action = current
+        if not np.all(np.isfinite(action)):
+            failure = "policy_nonfinite_action"
+            break
+        with timers.section("sim"):
+            obs, _reward, terminated, truncated, info = env.step(action)
+        steps += 1
+        distances.append(float(info.get("distance_to_target", float("nan"))))
+        stage = stage or bool(info.get("stage_success", False))
+        if frame_sink is not None:
+            with timers.section("video"):
+                frame_sink(obs, info)
+        if terminated or truncated:
+            failure = info.get("failure")
+            break
+        if settings.max_steps and steps >= settings.max_steps:
+            failure = "max_steps"
+            break
+
+    success = bool(info.get("success", False)) and failure != "policy_nonfinite_action"
+    shortest = float(info.get("shortest_path_length", float("nan")))
+    travelled = float(info.get("path_length", float("nan")))
+    env_t1 = _env_timing(env)
+    record: dict[str, Any] = {
+        "task_id": job.task_id,
+        "category": job.category,
+        "trial": job.trial,
+        "seed": job.seed,
+        "instruction": instruction,
+        "mode": mode,
+        "success": success,
+        "stage_success": stage,
+        "failure": None if success else (failure or ("truncated" if truncated else "terminated")),
+        "duration_s": float(info.get("time_s", steps * settings.dt)),
+        "steps": steps,
+        "path_length": travelled,
+        "shortest_path_length": shortest,
+        "path_efficiency": path_efficiency(shortest, travelled),
+        "spl": spl_term(success, shortest, travelled),
+        "mean_target_distance": mean_target_distance(distances),
+        "final_target_distance": distances[-1],
+        "inferences": infer.count,
+        "infer_ms_mean": 1000 * float(np.mean(infer.wall)) if infer.wall else float("nan"),
+        "latency_ms_mean": 1000 * float(np.mean(latencies)) if latencies else 0.0,
+        "wall_s": time.perf_counter() - wall0,
+        "timing_s": dict(timers.seconds),
+    }
+    for k, v in env_t1.items():
+        record["timing_s"][f"env_{k}"] = v - env_t0.get(k, 0.0)
+    return record

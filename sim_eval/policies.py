@@ -1,0 +1,139 @@
+"""Turning ``policy=`` into something the loop can drive: random, expert, a server, or a checkpoint folder.
+
+Learned policies are used only through the policy interface (DESIGN.md) and see only observations. The
+two built-ins are special cases the loop knows about (``BuiltinPolicy``): the random policy takes the
+trial's seed, and the expert, which steers by ground truth, gets the env and ``info`` — nothing else does.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .config import ConfigError
+from .protocol import load_callable
+
+ACTION_DIM = 13
+
+
+class BuiltinPolicy:
+    """Base of sim_eval's own policies: the loop calls ``begin_trial`` with the env and the trial seed."""
+
+    control_mode = "receding"
+    chunk_size = 1
+    needs_ground_truth = False
+
+    def reset(self) -> None:
+        pass
+
+    def begin_trial(self, env: Any, obs: dict, info: dict, seed: int) -> None:
+        pass
+
+
+class RandomPolicy(BuiltinPolicy):
+    """Uniform in the action box ``[-1, 1]^13``, seeded per trial so runs reproduce."""
+
+    def __init__(self, chunk_size: int = 16):
+        self.chunk_size = chunk_size
+        self._rng = np.random.default_rng(0)
+
+    def begin_trial(self, env, obs, info, seed) -> None:
+        self._rng = np.random.default_rng([seed, 0x5EED])
+
+    def predict_action_chunk(self, obs) -> np.ndarray:
+        return self._rng.uniform(-1.0, 1.0, (self.chunk_size, ACTION_DIM)).astype(np.float32)
+
+    def select_action(self, obs) -> np.ndarray:
+        return self.predict_action_chunk(obs)[0]
+
+
+class ExpertPolicy(BuiltinPolicy):
+    """The task's ground-truth expert (``usim.experts.make_expert``), noise off, re-planned every step."""
+
+    needs_ground_truth = True
+
+    def __init__(self, factory: str = "usim.experts:make_expert", noise: bool = False):
+        self._factory = load_callable(factory)
+        self.noise = noise
+        self._expert = None
+
+    def begin_trial(self, env, obs, info, seed) -> None:
+        self._expert = self._factory(env, noise=self.noise, seed=seed)
+        self._expert.reset(obs, info)
+
+    def act(self, obs, info) -> np.ndarray:
+        if self._expert is None:
+            raise RuntimeError("ExpertPolicy.act before begin_trial: the loop must bind the env first")
+        _label, executed = self._expert.act(obs, info)
+        return np.asarray(executed, np.float32)
+
+    def predict_action_chunk(self, obs) -> np.ndarray:
+        raise TypeError(
+            "the expert needs ground truth: the loop calls act(obs, info), not predict_action_chunk"
+        )
+
+
+def _load_checkpoint(path: str, device: str) -> Any:
+    try:
+        from u0 import load_policy
+    except ImportError as err:
+        raise ConfigError(f"policy={path!r} is a checkpoint folder but u0.load_policy is unavailable: {err}")
+    params = inspect.signature(load_policy).parameters
+    if "device" in params:
+        return load_policy(path, device=device)
+    return load_policy(path)
+
+
+def build_policy(spec: str, *, device: str = "cpu", expert_factory: str = "usim.experts:make_expert") -> Any:
+    """``random`` | ``expert`` | ``tcp://host:port`` | checkpoint folder -> a policy object."""
+    if spec == "random":
+        return RandomPolicy()
+    if spec == "expert":
+        return ExpertPolicy(expert_factory)
+    if spec.startswith("tcp://"):
+        from .server import PolicyClient
+
+        return PolicyClient(spec)
+    if Path(spec).is_dir():
+        return _load_checkpoint(spec, device)
+    raise ConfigError(
+        f"unknown policy {spec!r}: give a checkpoint folder (with config.json), expert, random, "
+        "or tcp://host:port of a running `python -m sim_eval.server`"
+    )
+
+
+def policy_name(spec: str) -> str:
+    """A short name for folder names and table rows."""
+    if spec in ("random", "expert"):
+        return spec
+    if spec.startswith("tcp://"):
+        return "server_" + spec[len("tcp://") :].replace(":", "_").replace("/", "_")
+    return Path(spec).resolve().name
+
+
+def policy_fingerprint(spec: str) -> str:
+    """Identifies the policy for resume checks: the spec, plus a digest of a checkpoint folder's files.
+
+    Weight files are sampled (size, first and last MiB) rather than hashed whole: fast on multi-GB files and
+    still changes whenever a checkpoint is retrained.
+    """
+    h = hashlib.sha256(spec.encode())
+    path = Path(spec)
+    if spec not in ("random", "expert") and path.is_dir():
+        h = hashlib.sha256(b"checkpoint")
+        for f in sorted(path.glob("*")):
+            if not f.is_file():
+                continue
+            h.update(f.name.encode())
+            size = f.stat().st_size
+            h.update(str(size).encode())
+            with f.open("rb") as fh:
+                h.update(fh.read(1 << 20))
+                if size > 2 << 20:
+                    fh.seek(-(1 << 20), 2)
+                    h.update(fh.read())
+    return h.hexdigest()[:16]

@@ -1,0 +1,226 @@
+"""Run the protocol: jobs -> worker processes -> durable trial log -> summary, tables, chart.
+
+Workers are spawned (not forked: EGL contexts, torch threads and CUDA do not survive a fork). Each keeps
+one env per task it is working on and one policy for its life; with ``serve=true`` a checkpoint policy
+lives in one server process instead and the workers hold ``PolicyClient``s. Only the parent writes the
+log, so lines never interleave. A trial that raises is logged to ``errors.jsonl`` and retried by the next
+run rather than counted as a failure.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import socket
+import sys
+import time
+import traceback
+from collections.abc import Iterator
+from dataclasses import asdict, replace
+from pathlib import Path
+from typing import Any
+
+from .config import EvalConfig, check_eval_config
+from .loops import LoopSettings, run_trial
+from .metrics import summarise
+from .policies import build_policy, policy_fingerprint, policy_name
+from .protocol import TrialJob, build_jobs, load_callable, select_tasks
+from .results import (
+    TRIALS,
+    VIDEOS,
+    TrialLog,
+    dump_json,
+    prepare_folder,
+    read_trials,
+    trials_csv,
+    write_atomic,
+)
+
+# Options that change what a trial produces; a folder's trials must all agree on them to be resumed.
+IDENTITY_KEYS = ("policy", "mode", "execute_steps", "latency_ms", "max_steps", "env", "env_factory")
+
+
+def run_identity(cfg: EvalConfig) -> dict[str, Any]:
+    ident = {k: getattr(cfg, k) for k in IDENTITY_KEYS}
+    ident["policy_fingerprint"] = policy_fingerprint(cfg.policy)
+    if cfg.policy == "expert":
+        ident["expert_factory"] = cfg.expert_factory
+    return ident
+
+
+class TrialWorker:
+    """Runs jobs in one process: builds the policy once, an env per task (kept while the task repeats)."""
+
+    def __init__(self, cfg: EvalConfig, out: Path):
+        self.cfg = cfg
+        self.out = Path(out)
+        self.policy = build_policy(cfg.policy, device=cfg.device, expert_factory=cfg.expert_factory)
+        self.make_env = load_callable(cfg.env_factory)
+        self.settings = LoopSettings(
+            mode=cfg.mode, execute_steps=cfg.execute_steps, latency_ms=cfg.latency_ms, max_steps=cfg.max_steps
+        )
+        self._env_task: str | None = None
+        self._env: Any = None
+
+    def env_for(self, task_id: str) -> Any:
+        if task_id != self._env_task:
+            self.close_env()
+            self._env = self.make_env(task_id, **self.cfg.env)
+            self._env_task = task_id
+        return self._env
+
+    def close_env(self) -> None:
+        if self._env is not None:
+            self._env.close()
+        self._env, self._env_task = None, None
+
+    def run(self, job: TrialJob) -> dict[str, Any]:
+        env = self.env_for(job.task_id)
+        video = None
+        if job.trial < self.cfg.videos:
+            from .video import TrialVideo
+
+            video = TrialVideo(self.out / VIDEOS / f"{job.task_id}_trial{job.trial:03d}.mp4")
+        try:
+            record = run_trial(env, self.policy, job, self.settings, frame_sink=video)
+        except BaseException:
+            if video is not None:
+                video.abort()
+            raise
+        if video is not None:
+            video.close()
+            record["video"] = f"{VIDEOS}/{video.path.name}"
+        return record
+
+
+_WORKER: TrialWorker | None = None
+
+
+def _init_worker(cfg_dict: dict[str, Any], out: str) -> None:
+    global _WORKER
+    _WORKER = TrialWorker(EvalConfig(**cfg_dict), Path(out))
+
+
+def _run_job(job: TrialJob) -> dict[str, Any]:
+    assert _WORKER is not None, "worker not initialised"
+    try:
+        return _WORKER.run(job)
+    except Exception as err:  # a crashed trial must not end a 700-trial run
+        return {"error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc(), **asdict(job)}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _execute(todo: list[TrialJob], cfg: EvalConfig, out: Path) -> Iterator[dict[str, Any]]:
+    if cfg.workers == 1:
+        _init_worker(asdict(cfg), str(out))
+        try:
+            for job in todo:
+                yield _run_job(job)
+        finally:
+            assert _WORKER is not None
+            _WORKER.close_env()
+        return
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(cfg.workers, initializer=_init_worker, initargs=(asdict(cfg), str(out))) as pool:
+        yield from pool.imap_unordered(_run_job, todo, chunksize=1)
+
+
+def _start_server(cfg: EvalConfig) -> tuple[Any, str]:
+    from .server import serve_in_process
+
+    port = cfg.port or _free_port()
+    proc = mp.get_context("spawn").Process(
+        target=serve_in_process, args=(cfg.policy, "127.0.0.1", port, cfg.device), daemon=True
+    )
+    proc.start()
+    address = f"tcp://127.0.0.1:{port}"
+    from .server import PolicyClient
+
+    PolicyClient(address, timeout_s=600).close()  # waits for the model to load (first ping answers)
+    return proc, address
+
+
+def write_reports(out: Path, name: str) -> dict[str, Any]:
+    """Summary, CSV, tables and chart from every trial in the folder."""
+    from .plot import plot_sr
+    from .tables import tables_markdown
+
+    records = read_trials(out / TRIALS)
+    summary = summarise(records) if records else {"overall": {}, "by_category": {}, "by_task": {}}
+    write_atomic(out / "summary.json", dump_json(summary))
+    write_atomic(out / "trials.csv", trials_csv(records))
+    if records:
+        write_atomic(out / "tables.md", tables_markdown([(name, summary)]))
+        plot_sr([(name, summary)], out / "sr_per_task.png")
+    return summary
+
+
+def run_eval(cfg: EvalConfig, log=print) -> dict[str, Any]:
+    """Run (or resume) an evaluation; return the summary of every trial in the results folder."""
+    check_eval_config(cfg)
+    tasks = select_tasks(cfg.tasks, load_callable(cfg.task_source)())
+    jobs = build_jobs(tasks, cfg.trials)
+    name = policy_name(cfg.policy)
+    out = Path(cfg.out or f"results/{name}")
+    done = prepare_folder(out, run_identity(cfg), cfg.overwrite)
+    finished = {(r["task_id"], r["trial"]) for r in done}
+    todo = sorted((j for j in jobs if j.key not in finished), key=lambda j: (j.task_id, j.trial))
+    log(
+        f"sim_eval: {len(jobs)} trials over {len(tasks)} tasks; {len(jobs) - len(todo)} already done in {out}"
+    )
+
+    run_cfg, server = cfg, None
+    if cfg.serve and todo and cfg.policy not in ("random", "expert") and not cfg.policy.startswith("tcp://"):
+        server, address = _start_server(cfg)
+        run_cfg = replace(cfg, policy=address)
+    errors = 0
+    t0 = time.perf_counter()
+    try:
+        with TrialLog(out / TRIALS) as trial_log:
+            for i, record in enumerate(_execute(todo, run_cfg, out), 1):
+                if "error" in record:
+                    errors += 1
+                    with open(out / "errors.jsonl", "a") as fh:
+                        fh.write(json.dumps(record) + "\n")
+                    log(f"[{i}/{len(todo)}] {record['task_id']} #{record['trial']} ERROR {record['error']}")
+                    continue
+                trial_log.append(record)
+                verdict = "success" if record["success"] else f"fail ({record['failure']})"
+                log(
+                    f"[{i}/{len(todo)}] {record['task_id']} #{record['trial']} {verdict} "
+                    f"{record['duration_s']:.1f} s sim, {record['wall_s']:.1f} s wall"
+                )
+    finally:
+        if server is not None:
+            server.terminate()
+            server.join(10)
+    summary = write_reports(out, name)
+    summary["run"] = {
+        "out": str(out),
+        "new_trials": len(todo) - errors,
+        "errors": errors,
+        "wall_s": time.perf_counter() - t0,
+    }
+    if errors:
+        log(f"sim_eval: {errors} trial(s) raised (see {out / 'errors.jsonl'}); rerun to retry them")
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .config import ConfigError, parse_overrides
+
+    try:
+        cfg = parse_overrides(EvalConfig, sys.argv[1:] if argv is None else argv)
+        summary = run_eval(cfg, log=lambda s: print(s, file=sys.stderr, flush=True))
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    o = summary["overall"]
+    if o:
+        print(f"overall SR {100 * o['sr']:.1f}% ({o['successes']}/{o['n']}) -> {summary['run']['out']}")
+    return 1 if summary["run"]["errors"] else 0
