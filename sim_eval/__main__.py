@@ -1,4 +1,4 @@
-"""``python -m sim_eval policy=<dir|expert|random|tcp://host:port> tasks=all trials=paper out=results/<name>``."""
+"""``python -m sim_eval policy=<dir|expert|random|tcp://...> tasks=all trials=paper out=results/<name>``."""
 
 import sys
 

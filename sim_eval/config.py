@@ -10,12 +10,10 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import Any
 
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
-
-T = TypeVar("T")
 
 CONTROL_MODES = ("chunk", "receding", "async")
 
@@ -83,7 +81,7 @@ class PlotConfig:
     labels: str = ""  # comma-separated legend labels, one per folder; default: folder names
 
 
-def parse_overrides(cls: type[T], argv: Sequence[str]) -> T:
+def parse_overrides[T](cls: type[T], argv: Sequence[str]) -> T:
     """Parse ``key=value`` strings onto dataclass ``cls``; raise ``ConfigError`` on anything unknown."""
     fields = {f.name: f for f in dataclasses.fields(cls)}
     dict_fields = {n for n, f in fields.items() if "dict" in str(f.type)}

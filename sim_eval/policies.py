@@ -72,16 +72,16 @@ class ExpertPolicy(BuiltinPolicy):
         return np.asarray(executed, np.float32)
 
     def predict_action_chunk(self, obs) -> np.ndarray:
-        raise TypeError(
-            "the expert needs ground truth: the loop calls act(obs, info), not predict_action_chunk"
-        )
+        raise TypeError("the expert needs ground truth: the loop calls act(obs, info), not this")
 
 
 def _load_checkpoint(path: str, device: str) -> Any:
     try:
         from u0 import load_policy
     except ImportError as err:
-        raise ConfigError(f"policy={path!r} is a checkpoint folder but u0.load_policy is unavailable: {err}")
+        raise ConfigError(
+            f"policy={path!r} is a checkpoint folder but u0.load_policy is unavailable: {err}"
+        ) from err
     params = inspect.signature(load_policy).parameters
     if "device" in params:
         return load_policy(path, device=device)

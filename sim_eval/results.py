@@ -105,7 +105,8 @@ def prepare_folder(out: Path, identity: Mapping[str, Any], overwrite: bool) -> l
         if diff and not overwrite:
             details = "; ".join(f"{k}: {old.get(k)!r} -> {identity.get(k)!r}" for k in diff)
             raise ConfigError(
-                f"{out} holds results of a different run ({details}); pick another out= or pass overwrite=true"
+                f"{out} holds results of a different run ({details}); "
+                "pick another out= or pass overwrite=true"
             )
         if diff:
             for name in (TRIALS, RUN, *DERIVED):
