@@ -158,10 +158,13 @@ class CameraRenderer:
         return out
 
     # ------------------------------------------------------------------ rendering
-    def render_raw(self, data: mujoco.MjData, camera_name: str | int) -> tuple[np.ndarray, np.ndarray]:
+    def render_raw(
+        self, data: mujoco.MjData, camera_name: str | int, depth: bool = True
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """One render of one camera: (rgb uint8 H x W x 3, metric depth float32 H x W along the axis).
 
-        The arrays are new (top row first); both come from the same `mjr_render`.
+        The arrays are new (top row first); both come from the same `mjr_render`. depth=False skips the
+        depth readback and returns None for it.
         """
         if self._ctx is None:
             raise RuntimeError("CameraRenderer is closed")
@@ -173,10 +176,9 @@ class CameraRenderer:
         )
         mujoco.mjr_render(self._rect, self.scene, self._ctx)
         self.render_calls += 1
-        mujoco.mjr_readPixels(self._rgb, self._depth, self._rect, self._ctx)
+        mujoco.mjr_readPixels(self._rgb, self._depth if depth else None, self._rect, self._ctx)
         rgb = np.flipud(self._rgb).copy()  # OpenGL rows run bottom-up
-        depth = self.linearize_depth(np.flipud(self._depth))
-        return rgb, depth
+        return rgb, (self.linearize_depth(np.flipud(self._depth)) if depth else None)
 
     def render(
         self,

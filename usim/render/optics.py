@@ -36,10 +36,12 @@ def pixel_rays(width: int, height: int, fovy_deg: float) -> tuple[np.ndarray, np
 
 def _lamp_cone(cos_off_axis: np.ndarray, cone_deg: float) -> np.ndarray:
     """Smooth spot profile: 1 inside 60% of the half-angle, 0 outside it, smoothstep in between."""
-    cos_outer = np.cos(np.deg2rad(cone_deg))
-    cos_inner = np.cos(np.deg2rad(0.6 * cone_deg))
-    t = np.clip((cos_off_axis - cos_outer) / (cos_inner - cos_outer), 0.0, 1.0)
-    return (t * t * (3.0 - 2.0 * t)).astype(np.float32)
+    cos_outer = float(np.cos(np.deg2rad(cone_deg)))  # python floats keep the arrays float32 (NEP 50)
+    cos_inner = float(np.cos(np.deg2rad(0.6 * cone_deg)))
+    t = np.subtract(cos_off_axis, cos_outer, dtype=np.float32)
+    t *= 1.0 / (cos_inner - cos_outer)
+    np.clip(t, 0.0, 1.0, out=t)
+    return t * t * (3.0 - 2.0 * t)
 
 
 def apply_underwater_optics(
@@ -55,7 +57,8 @@ def apply_underwater_optics(
 ) -> np.ndarray:
     """Turn an in-air render into an underwater image.
 
-    rgb_float: H x W x 3 in [0, 1] (float) or uint8 — the output has the same kind (float32 or uint8).
+    rgb_float: H x W x 3 in [0, 1] (float) or uint8 in [0, 255] — the output has the same kind (float32
+        in [0, 1] or uint8); the uint8 path works in 0-255 units throughout and skips two conversions.
     depth_m: H x W metric depth (along the optical axis if `ray_factor` is given, else along the ray);
         non-finite values and `sky_mask` pixels count as background.
     camera_depth_m: the camera's depth below the surface (m, >= 0; z = 0 is the surface).
@@ -68,47 +71,78 @@ def apply_underwater_optics(
         raise ValueError(f"rgb must be H x W x 3, got shape {rgb_float.shape}")
     if depth_m.shape != rgb_float.shape[:2]:
         raise ValueError(f"depth shape {depth_m.shape} does not match image shape {rgb_float.shape[:2]}")
-    J = rgb_float.astype(np.float32) * np.float32(1.0 / 255.0) if as_uint8 else rgb_float.astype(np.float32)
+    scale = np.float32(255.0 if as_uint8 else 1.0)
+    # work channel-planar (3 x H x W): numpy's inner loops then run over whole rows instead of over the
+    # 3 channels of one pixel, which makes every step ~3x faster at these image sizes
+    J = np.ascontiguousarray(rgb_float.transpose(2, 0, 1), dtype=None if as_uint8 else np.float32)
 
-    d = depth_m.astype(np.float32, copy=True)
+    # range along each pixel's ray; background gets a range where T = exp(-c d) is 0
     if ray_factor is not None:
-        d *= ray_factor
+        d = np.multiply(depth_m, ray_factor, dtype=np.float32)
+    else:
+        d = depth_m.astype(np.float32, copy=True)
     background = ~np.isfinite(d)
     if sky_mask is not None:
         background |= sky_mask
-    d[background] = SKY_RANGE_M
+    np.putmask(d, background, np.float32(SKY_RANGE_M))
     np.maximum(d, 0.0, out=d)
 
-    c = water.c
-    cd = d[..., None] * c  # H x W x 3
-    T = np.exp(-cd)
-    sun = water.sunlight(camera_depth_m)  # (3,) light on objects and on the water column
-    E = np.broadcast_to(sun, J.shape)
-    S = np.broadcast_to(sun, J.shape)
-    if water.light_on and water.light_strength > 0:
+    T = np.multiply(d[None], -water.c[:, None, None])  # 3 x H x W, then transmittance in place
+    np.exp(T, out=T)
+    sun = water.sunlight(camera_depth_m)  # (3,): light on objects and on the water column
+    sun3 = sun[:, None, None]
+    B = (np.asarray(water.backscatter, dtype=np.float32) * scale)[:, None, None]
+    lamp_on = water.light_on and water.light_strength > 0
+    cone = None
+    if lamp_on:
         cone = (
             np.ones(d.shape, np.float32)
             if cos_off_axis is None
             else _lamp_cone(cos_off_axis, water.light_cone_deg)
         )
-        reach = cone / np.maximum(d, _LAMP_MIN_RANGE_M) ** 2  # inverse-square spot, H x W
-        lamp = np.float32(water.light_strength) * reach[..., None] * T  # lamp light attenuates going out
-        E = E + lamp
-        if water.light_backscatter > 0:
-            # glare: the lit water column in front of the lamp, saturating within a few attenuation lengths
-            S = S + np.float32(water.light_strength * water.light_backscatter) * cone[..., None]
-    B = np.asarray(water.backscatter, dtype=np.float32)
-    out = J * E * T + (B * S) * (1.0 - T)
+        # inverse-square spot; the lamp's light is attenuated on its way out as well (T twice)
+        reach = np.maximum(d, np.float32(_LAMP_MIN_RANGE_M))
+        np.square(reach, out=reach)
+        np.divide(cone, reach, out=reach)
+        reach *= np.float32(water.light_strength)
+        out = np.multiply(T, reach[None])
+        out += sun3
+        out *= J
+    else:
+        out = np.multiply(J, sun3)
+    if lamp_on and water.light_backscatter > 0:
+        # glare: the lamp-lit water column in front of the camera adds to the veiling light
+        BS = np.multiply(cone[None], B * np.float32(water.light_strength * water.light_backscatter))
+        BS += B * sun3
+    else:
+        BS = B * sun3
+    # I = J E T + B S (1 - T) = T (J E - B S) + B S
+    out -= BS
+    out *= T
+    out += BS
 
     if rng is not None:
         if water.marine_snow > 0:
-            _add_marine_snow(out, d, water, sun, rng, cos_off_axis)
+            _add_marine_snow(out, d, water, sun, rng, cos_off_axis, scale)
         if water.noise_std > 0:
-            out += np.float32(water.noise_std) * rng.standard_normal(out.shape, dtype=np.float32)
-    np.clip(out, 0.0, 1.0, out=out)
+            out += _fast_noise(rng, out.shape, water.noise_std * float(scale))
     if as_uint8:
-        return (out * 255.0 + 0.5).astype(np.uint8)
-    return out
+        out += np.float32(0.5)  # round to nearest on the cast
+        np.clip(out, 0.0, 255.0, out=out)
+        return out.transpose(1, 2, 0).astype(np.uint8)
+    np.clip(out, 0.0, 1.0, out=out)
+    return np.ascontiguousarray(out.transpose(1, 2, 0))
+
+
+def _fast_noise(rng: np.random.Generator, shape: tuple[int, ...], std: float) -> np.ndarray:
+    """Zero-mean sensor noise of the given std: the sum of two uniform bytes (a triangular distribution,
+    close to Gaussian within +-2.4 std), ~4x faster than `standard_normal` at these image sizes."""
+    n = int(np.prod(shape))
+    b = np.frombuffer(rng.bytes(2 * n), dtype=np.int8)
+    noise = np.add(b[:n], b[n:], dtype=np.float32)  # mean -1, std 256 / sqrt(6)
+    noise += np.float32(1.0)
+    noise *= np.float32(std * np.sqrt(6.0) / 256.0)
+    return noise.reshape(shape)
 
 
 def _add_marine_snow(
@@ -118,8 +152,10 @@ def _add_marine_snow(
     sun: np.ndarray,
     rng: np.random.Generator,
     cos_off_axis: np.ndarray | None,
+    scale: np.float32,
 ) -> None:
-    """Small bright particles between the camera and the scene (in place; deterministic given rng)."""
+    """Small bright particles between the camera and the scene (in place on the 3 x H x W image;
+    deterministic given rng)."""
     h, w = d.shape
     n = int(rng.poisson(water.marine_snow * h * w / 1000.0))
     if n == 0:
@@ -129,20 +165,20 @@ def _add_marine_snow(
     rng_m = rng.uniform(*_SNOW_RANGE_M, n).astype(np.float32)
     alpha = rng.uniform(0.35, 0.9, n).astype(np.float32)
     # near specks cover 2x2 pixels at 128^2 (more at larger images), far ones one pixel
-    size = np.where(rng_m < 0.5, max(1, round(2 * h / 128)), max(1, round(h / 128)))
-    c = water.c
+    big, small = max(1, round(2 * h / 128)), max(1, round(h / 128))
+    size = np.where(rng_m < 0.5, big, small)
     light = np.broadcast_to(sun, (n, 3)).copy()
     if water.light_on and water.light_strength > 0:
         cone = 1.0 if cos_off_axis is None else _lamp_cone(cos_off_axis[rows, cols], water.light_cone_deg)
         light += (water.light_strength * cone / np.maximum(rng_m, _LAMP_MIN_RANGE_M) ** 2)[:, None]
-    t = np.exp(-rng_m[:, None] * c)
-    colour = 0.9 * light * t + np.asarray(water.backscatter, np.float32) * (1.0 - t)
-    for dy in range(int(size.max())):
-        for dx in range(int(size.max())):
-            keep = size > max(dy, dx)
-            r = np.minimum(rows[keep] + dy, h - 1)
-            q = np.minimum(cols[keep] + dx, w - 1)
-            visible = rng_m[keep] < d[r, q]  # a speck behind an object is hidden by it
-            r, q = r[visible], q[visible]
-            a = alpha[keep][visible][:, None]
-            out[r, q] = (1.0 - a) * out[r, q] + a * colour[keep][visible]
+    t = np.exp(-rng_m[:, None] * water.c)
+    colour = (0.9 * light * t + np.asarray(water.backscatter, np.float32) * (1.0 - t)) * scale
+    # every (speck, offset) pair inside the speck's square, in one fancy-indexing pass
+    dy, dx = np.divmod(np.arange(big * big), big)
+    speck, k = np.nonzero(np.maximum(dy, dx)[None, :] < size[:, None])
+    r = np.minimum(rows[speck] + dy[k], h - 1)
+    q = np.minimum(cols[speck] + dx[k], w - 1)
+    visible = rng_m[speck] < d[r, q]  # a speck behind an object is hidden by it
+    speck, r, q = speck[visible], r[visible], q[visible]
+    a = alpha[speck]
+    out[:, r, q] = (1.0 - a) * out[:, r, q] + a * colour[speck].T

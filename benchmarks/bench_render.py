@@ -1,0 +1,130 @@
+"""Camera + underwater optics throughput: two cameras, scenes of ~20 and ~200 geoms, 128^2 and 224^2.
+
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_render.py [--repeats 5] [--frames 20]
+
+Columns are env steps per second with TWO cameras (each rendered once per step) and ms per step, median
+over repeats: `raw` = updateScene + mjr_render + RGB readback; `+depth` = RGB and depth from the same
+render + depth linearisation; `+optics` = `CameraRenderer.render` (depth + Beer-Lambert, lamps, snow,
+noise) as the env uses it; `optics` = the numpy optics alone for two images.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from usim.render import CameraRenderer, WaterParams, apply_underwater_optics, pixel_rays  # noqa: E402
+
+
+def scene_xml(n_geoms: int, seed: int = 0) -> str:
+    """A floor, lights, two cameras on a 'vehicle', and n_geoms - 1 random primitives around them."""
+    rng = np.random.default_rng(seed)
+    kinds = ["box", "sphere", "cylinder", "capsule", "ellipsoid"]
+    geoms = []
+    for i in range(n_geoms - 1):
+        x, y = rng.uniform(-6, 6, 2)
+        z = rng.uniform(-9.5, -7)
+        s = rng.uniform(0.1, 0.5, 3)
+        r, g, b = rng.uniform(0.2, 1.0, 3)
+        geoms.append(
+            f'<geom name="g{i}" type="{kinds[i % 5]}" pos="{x:.2f} {y:.2f} {z:.2f}" '
+            f'size="{s[0]:.2f} {s[1]:.2f} {s[2]:.2f}" rgba="{r:.2f} {g:.2f} {b:.2f} 1"/>'
+        )
+    return f"""
+<mujoco>
+  <visual><map znear="0.002" zfar="20"/><quality shadowsize="2048"/></visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" width="256" height="256"
+             rgb1=".5 .45 .35" rgb2=".4 .35 .3"/>
+    <material name="sand" texture="grid" texrepeat="8 8"/>
+  </asset>
+  <worldbody>
+    <light pos="0 0 0" dir="0 0.3 -1" directional="true" castshadow="true"/>
+    <light pos="2 2 -4" dir="0 0 -1"/>
+    <geom name="floor" type="plane" size="15 15 0.1" pos="0 0 -10" material="sand"/>
+    <body name="rov" pos="0 -3 -7">
+      <camera name="ego" pos="0.2 0 0" xyaxes="1 0 0 0 0.5 1" fovy="75"/>
+      <camera name="wrist" pos="0.2 0 -0.2" xyaxes="1 0 0 0 1 0.3" fovy="75"/>
+    </body>
+    {"".join(geoms)}
+  </worldbody>
+</mujoco>"""
+
+
+def _median_rate(fn, frames: int, repeats: int) -> float:
+    fn()  # warm-up (shader compile, texture upload)
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(frames):
+            fn()
+        rates.append(frames / (time.perf_counter() - t0))
+    return statistics.median(rates)
+
+
+def bench(n_geoms: int, size: int, frames: int, repeats: int, shadows: bool = False) -> dict[str, float]:
+    model = mujoco.MjModel.from_xml_string(scene_xml(n_geoms))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cams = ["ego", "wrist"]
+    water = WaterParams.jerlov("coastal", light_on=True, marine_snow=1.0, noise_std=0.01)
+    rng = np.random.default_rng(0)
+    with CameraRenderer(model, size, size, shadows=shadows, reflections=shadows) as r:
+
+        def raw():
+            for cam in cams:
+                r.render_raw(data, cam, depth=False)
+
+        def with_depth():
+            for cam in cams:
+                r.render_raw(data, cam)
+
+        def with_optics():
+            r.render(data, cams, water, rng)
+
+        rgb, depth = r.render_raw(data, "ego")
+        ray, cos_axis = pixel_rays(size, size, float(model.cam_fovy[0]))
+        geometry = dict(ray_factor=ray, cos_off_axis=cos_axis, sky_mask=depth >= 0.999 * r.clip_planes()[1])
+
+        def optics_only():
+            for _ in cams:
+                apply_underwater_optics(rgb, depth, water, 7.0, rng, **geometry)
+
+        return {
+            "raw": _median_rate(raw, frames, repeats),
+            "+depth": _median_rate(with_depth, frames, repeats),
+            "+optics": _median_rate(with_optics, frames, repeats),
+            "optics": _median_rate(optics_only, frames, repeats),
+        }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--geoms", type=int, nargs="+", default=[20, 200])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[128, 224])
+    ap.add_argument("--shadows", action="store_true", help="also measure with shadows + reflections on")
+    args = ap.parse_args()
+    print(f"mujoco {mujoco.__version__}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, two cameras per step")
+    print(f"median of {args.repeats} repeats x {args.frames} steps; steps/s (ms per step)")
+    cols = ["raw", "+depth", "+optics", "optics"]
+    print(f"| {'geoms':>5} | {'size':>4} | {'shadows':>7} | " + " | ".join(f"{c:>15}" for c in cols) + " |")
+    print("|" + "---|" * (3 + len(cols)))
+    for shadows in [False, True] if args.shadows else [False]:
+        for n in args.geoms:
+            for size in args.sizes:
+                res = bench(n, size, args.frames, args.repeats, shadows)
+                cells = " | ".join(f"{res[c]:7.1f} ({1e3 / res[c]:5.2f})" for c in cols)
+                print(f"| {n:>5} | {size:>4} | {str(shadows):>7} | {cells} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
