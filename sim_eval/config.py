@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from omegaconf import OmegaConf
-from omegaconf.errors import OmegaConfBaseException
+from omegaconf.errors import MissingMandatoryValue, OmegaConfBaseException
 
 CONTROL_MODES = ("chunk", "receding", "async")
 
@@ -96,6 +96,8 @@ def parse_overrides[T](cls: type[T], argv: Sequence[str]) -> T:
     try:
         merged = OmegaConf.merge(base, OmegaConf.from_dotlist([a.lstrip("+") for a in argv]))
         obj = OmegaConf.to_object(merged)
+    except MissingMandatoryValue as err:
+        raise ConfigError(f"missing required option {err.full_key}=...") from None
     except OmegaConfBaseException as err:
         raise ConfigError(str(err).split("\n")[0] + f"\n(valid keys: {', '.join(fields)})") from None
     for name in fields:

@@ -51,8 +51,8 @@ def plot_sr(runs: Sequence[tuple[str, Mapping[str, Any]]], out: Path) -> None:
         for tid in order:
             m = s["by_task"].get(tid)
             sr.append(100 * m["sr"] if m else 0.0)
-            lo.append(100 * (m["sr"] - m["sr_lo"]) if m else 0.0)
-            hi.append(100 * (m["sr_hi"] - m["sr"]) if m else 0.0)
+            lo.append(max(0.0, 100 * (m["sr"] - m["sr_lo"])) if m else 0.0)
+            hi.append(max(0.0, 100 * (m["sr_hi"] - m["sr"])) if m else 0.0)
         ax.bar(x + (i - (len(runs) - 1) / 2) * width, sr, width, yerr=[lo, hi], capsize=2, label=name)
     ax.set_xticks(x, order, rotation=60, ha="right", fontsize=7)
     ax.set_ylabel("success rate (%)")

@@ -37,9 +37,8 @@ def compose(obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
     lines = [
         str(obs.get("task", ""))[:110],
         f"{info.get('task_id', '')}   t = {float(info.get('time_s', 0.0)):6.1f} s   {status}",
+        f"failure: {info['failure']}" if info.get("failure") else "",  # always 3 lines: fixed frame size
     ]
-    if info.get("failure"):
-        lines.append(f"failure: {info['failure']}")
     return compose_frame(cams, lines, font_size=14)
 
 
@@ -51,17 +50,13 @@ class TrialVideo:
 
         self.path = Path(path)
         self._writer = VideoWriter(self.path, fps=fps)
-        self._lines = 0
 
     @property
     def frames(self) -> int:
         return self._writer.frames
 
     def __call__(self, obs: dict[str, Any], info: dict[str, Any]) -> None:
-        frame = compose(obs, info)
-        if self._writer.frames and frame.shape[:2] != self._writer._size:  # a failure line was added
-            frame = frame[: self._writer._size[0]]
-        self._writer.append(frame)
+        self._writer.append(compose(obs, info))
 
     def close(self) -> None:
         self._writer.close()

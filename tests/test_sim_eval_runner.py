@@ -1,0 +1,133 @@
+"""The runner on the toy world: outputs, resume, identity checks, option errors, the paper's trial counts."""
+
+import json
+
+import pytest
+
+from sim_eval.config import ConfigError, EvalConfig, parse_overrides
+from sim_eval.protocol import TaskSpec, build_jobs, paper_trials, select_tasks
+from sim_eval.results import dump_json, read_trials
+from sim_eval.runner import run_eval
+from sim_eval.testing import toy_catalogue
+
+TOY = ["task_source=sim_eval.testing:toy_catalogue", "env_factory=sim_eval.testing:make_toy_env"]
+
+
+def _cfg(tmp_path, *extra):
+    return parse_overrides(EvalConfig, [*TOY, f"out={tmp_path / 'run'}", "videos=0", *extra])
+
+
+def _quiet(_msg):
+    pass
+
+
+def test_paper_protocol_is_700_trials():
+    ids = [
+        f"Pick{c}-{s}"
+        for c in ("Blue", "BlueX", "Pipe0", "Pipe1", "Red", "RedX")
+        for s in ("Factory", "Shallow")
+    ]
+    ids += ["GotoCharge-Solar", "GotoTower-Lake", "InspectPipe-Pool", "InspectPipe-Sea"]
+    ids += ["ScanShip-Ancient", "ScanShip-Modern", "TransferRed-Shallow", "FollowBoat"]
+    jobs = build_jobs([TaskSpec(i, "navigation") for i in ids], "paper")
+    assert len(ids) == 20 and len(jobs) == 700
+    assert paper_trials("FollowBoat") == 20 and paper_trials("PickBlue-Factory") == 40
+    # seeds are fixed per (task, trial) and differ across tasks and trials
+    again = build_jobs([TaskSpec(i, "navigation") for i in ids], "paper")
+    assert [j.seed for j in jobs] == [j.seed for j in again]
+    assert len({j.seed for j in jobs}) == 700
+
+
+def test_task_selection_and_errors():
+    cat = toy_catalogue()
+    assert [t.task_id for t in select_tasks("grasping", cat)] == ["ToyPick-A"]
+    assert [t.task_id for t in select_tasks("FollowBoat,ToyGoto-A", cat)] == ["FollowBoat", "ToyGoto-A"]
+    assert len(select_tasks("all", cat)) == len(cat)
+    with pytest.raises(ConfigError, match="ToyGoto-A"):  # the message lists the valid ids
+        select_tasks("NoSuchTask", cat)
+
+
+def test_unknown_option_lists_valid_keys(tmp_path):
+    with pytest.raises(ConfigError, match="valid keys: policy, tasks"):
+        parse_overrides(EvalConfig, ["policy=random", "trails=3"])
+    with pytest.raises(ConfigError, match="missing required option policy"):
+        parse_overrides(EvalConfig, [])
+    with pytest.raises(ConfigError, match="valid: auto, chunk, receding, async"):
+        run_eval(_cfg(tmp_path, "policy=random", "mode=fast"), log=_quiet)
+    with pytest.raises(ConfigError, match="paper"):
+        run_eval(_cfg(tmp_path, "policy=random", "trials=many"), log=_quiet)
+    with pytest.raises(ConfigError, match="checkpoint folder"):
+        run_eval(_cfg(tmp_path, "policy=/no/such/dir"), log=_quiet)
+    with pytest.raises(ConfigError, match="workers"):
+        parse_overrides(EvalConfig, ["policy=random", "workers=two"])
+
+
+def test_run_writes_outputs_and_expert_beats_random(tmp_path):
+    s = run_eval(
+        _cfg(tmp_path, "policy=expert", "expert_factory=sim_eval.testing:make_toy_expert", "trials=2"),
+        log=_quiet,
+    )
+    out = tmp_path / "run"
+    for name in ("trials.jsonl", "trials.csv", "summary.json", "tables.md", "sr_per_task.png", "run.json"):
+        assert (out / name).exists(), name
+    assert s["overall"]["n"] == 8 and s["overall"]["sr"] == 1.0
+    assert "| Model | Navigation SR↑" in (out / "tables.md").read_text()
+    assert len((out / "trials.csv").read_text().strip().splitlines()) == 9
+    r = run_eval(_cfg(tmp_path, "policy=random", "trials=2", "out=" + str(tmp_path / "rand")), log=_quiet)
+    assert r["overall"]["sr"] == 0.0
+
+
+def test_resume_skips_finished_trials(tmp_path):
+    cfg = _cfg(tmp_path, "policy=random", "trials=2", "tasks=ToyGoto-A,FollowBoat")
+    run_eval(cfg, log=_quiet)
+    log = tmp_path / "run" / "trials.jsonl"
+    first = read_trials(log)
+    assert sorted((r["task_id"], r["trial"]) for r in first) == [
+        ("FollowBoat", 0),
+        ("FollowBoat", 1),
+        ("ToyGoto-A", 0),
+        ("ToyGoto-A", 1),
+    ]
+    # simulate a crash mid-write: a torn last line
+    with open(log, "a") as fh:
+        fh.write('{"task_id": "ToyGoto-A", "tri')
+    lines = []
+    s = run_eval(_cfg(tmp_path, "policy=random", "trials=3", "tasks=ToyGoto-A,FollowBoat"), log=lines.append)
+    assert "4 already done" in lines[0]
+    after = read_trials(log)
+    assert len(after) == 6 and after[:4] == first  # the old lines are untouched, two new appended
+    assert sorted(r["trial"] for r in after[4:]) == [2, 2]
+    assert s["run"]["new_trials"] == 2
+    # nothing left to do: a third run runs nothing
+    s = run_eval(_cfg(tmp_path, "policy=random", "trials=3", "tasks=ToyGoto-A,FollowBoat"), log=_quiet)
+    assert s["run"]["new_trials"] == 0 and len(read_trials(log)) == 6
+
+
+def test_resume_refuses_a_different_config_unless_overwrite(tmp_path):
+    run_eval(_cfg(tmp_path, "policy=random", "trials=1", "tasks=ToyGoto-A"), log=_quiet)
+    with pytest.raises(ConfigError, match="mode"):
+        run_eval(_cfg(tmp_path, "policy=random", "trials=1", "tasks=ToyGoto-A", "mode=chunk"), log=_quiet)
+    with pytest.raises(ConfigError, match="policy"):
+        run_eval(
+            _cfg(tmp_path, "policy=expert", "expert_factory=sim_eval.testing:make_toy_expert", "trials=1"),
+            log=_quiet,
+        )
+    s = run_eval(
+        _cfg(tmp_path, "policy=random", "trials=1", "tasks=ToyGoto-A", "mode=chunk", "overwrite=true"),
+        log=_quiet,
+    )
+    assert s["overall"]["n"] == 1
+    assert json.loads((tmp_path / "run" / "run.json").read_text())["mode"] == "chunk"
+
+
+def test_parallel_spawn_workers_match_serial(tmp_path):
+    common = ["policy=random", "trials=2", "tasks=ToyGoto-A,ToyPick-A", "videos=1"]
+    serial = run_eval(_cfg(tmp_path, *common, f"out={tmp_path / 's'}"), log=_quiet)
+    par = run_eval(_cfg(tmp_path, *common, "workers=2", f"out={tmp_path / 'p'}"), log=_quiet)
+    key = lambda r: (r["task_id"], r["trial"])  # noqa: E731
+    a = sorted(read_trials(tmp_path / "s" / "trials.jsonl"), key=key)
+    b = sorted(read_trials(tmp_path / "p" / "trials.jsonl"), key=key)
+    for ra, rb in zip(a, b, strict=True):
+        assert (ra["seed"], ra["steps"], ra["path_length"]) == (rb["seed"], rb["steps"], rb["path_length"])
+    assert dump_json(serial["by_task"]) == dump_json(par["by_task"])
+    assert (tmp_path / "p" / "videos" / "ToyGoto-A_trial000.mp4").stat().st_size > 0
