@@ -59,7 +59,7 @@ def usim_catalogue() -> list[TaskSpec]:
     """The tasks registered in ``usim.tasks`` (id and category)."""
     import usim.tasks as tasks_mod
 
-    return [TaskSpec(tid, tasks_mod.get_task(tid).category) for tid in tasks_mod.available_tasks()]
+    return [TaskSpec(tid, tasks_mod.get_task(tid).category) for tid in tasks_mod.list_tasks()]
 
 
 def paper_trials(task_id: str) -> int:

@@ -92,8 +92,12 @@ class PolicyServer:
         self._sock.setsockopt(zmq.LINGER, 0)
         # A hard guard far above the soft limit: zmq drops such a peer rather than buffer it.
         self._sock.setsockopt(zmq.MAXMSGSIZE, 4 * self.max_request_bytes)
+        if port == 0:  # any free port (tests, in-process servers)
+            port = self._sock.bind_to_random_port(f"tcp://{host}")
+        else:
+            self._sock.bind(f"tcp://{host}:{port}")
+        self.port = port
         self.address = f"tcp://{host}:{port}"
-        self._sock.bind(self.address)
         self._stop = threading.Event()
         self.requests = 0
         self.errors = 0

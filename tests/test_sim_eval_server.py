@@ -1,0 +1,108 @@
+"""Policy server over loopback: round trip, client in the loop, malformed and oversized requests."""
+
+import threading
+
+import msgpack
+import numpy as np
+import pytest
+import zmq
+
+from sim_eval.loops import LoopSettings, run_trial
+from sim_eval.protocol import TrialJob
+from sim_eval.server import PolicyClient, PolicyServer, packb, unpackb
+from sim_eval.testing import ToyEnv, ToyPolicy
+
+
+def _start(policy, max_request_mb=1.0):
+    srv = PolicyServer(policy, "127.0.0.1", 0, max_request_mb=max_request_mb)
+    thread = threading.Thread(target=srv.serve, kwargs={"max_requests": 200}, daemon=True)
+    thread.start()
+    return srv, thread, srv.address
+
+
+def _raw(address, payload: bytes, timeout_ms=5000):
+    sock = zmq.Context.instance().socket(zmq.REQ)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.connect(address)
+    try:
+        sock.send(payload)
+        assert sock.poll(timeout_ms), "server did not answer"
+        return unpackb(sock.recv())
+    finally:
+        sock.close(0)
+
+
+def test_codec_round_trip():
+    obs = {
+        "a": np.arange(6, dtype=np.float32).reshape(2, 3),
+        "img": np.zeros((4, 4, 3), np.uint8),
+        "task": "x",
+    }
+    back = unpackb(packb(obs))
+    np.testing.assert_array_equal(back["a"], obs["a"])
+    assert back["img"].dtype == np.uint8 and back["task"] == "x"
+
+
+def test_round_trip_and_client_runs_the_loop_unchanged():
+    policy = ToyPolicy(control_mode="chunk", chunk_size=8)
+    srv, thread, address = _start(policy)
+    client = None
+    try:
+        client = PolicyClient(address, timeout_s=10)
+        assert client.control_mode == "chunk" and client.chunk_size == 8
+        env = ToyEnv()
+        obs, _ = env.reset(seed=3)
+        np.testing.assert_allclose(
+            client.predict_action_chunk(obs), ToyPolicy(chunk_size=8).predict_action_chunk(obs)
+        )
+        job = TrialJob("ToyGoto-A", "navigation", 0, 99)
+        remote = run_trial(ToyEnv(), client, job, LoopSettings())
+        local = run_trial(ToyEnv(), ToyPolicy(chunk_size=8), job, LoopSettings(mode="chunk"))
+        assert remote["success"] == local["success"] and remote["steps"] == local["steps"]
+        assert remote["inferences"] == local["inferences"] > 1
+    finally:
+        if client is not None:
+            client.close()
+        srv.stop()
+        thread.join(5)
+    assert not thread.is_alive()
+
+
+def test_bad_requests_get_errors_and_server_keeps_serving():
+    srv, thread, address = _start(ToyPolicy(), max_request_mb=0.5)
+    try:
+        assert _raw(address, b"\xc1 not msgpack")["ok"] is False
+        assert "endpoint" in _raw(address, msgpack.packb([1, 2]))["error"]
+        assert "valid: ping" in _raw(address, packb({"endpoint": "fly"}))["error"]
+        bad_array = {"__ndarray__": True, "dtype": "float32", "shape": [1000], "data": b"abc"}
+        assert "bytes" in _raw(address, packb({"endpoint": "get_action", "data": {"x": bad_array}}))["error"]
+        obj_array = {"__ndarray__": True, "dtype": "object", "shape": [1], "data": b"\0" * 8}
+        assert (
+            "not allowed"
+            in _raw(address, packb({"endpoint": "get_action", "data": {"x": obj_array}}))["error"]
+        )
+        assert "observation.state" in _raw(address, packb({"endpoint": "get_action", "data": {}}))["error"]
+        big = packb({"endpoint": "ping", "data": {"pad": b"\0" * (600 * 1024)}})
+        assert "exceeds" in _raw(address, big)["error"]
+        # the policy raising on an input is an error reply too
+        wrong = {"observation.state": np.zeros(2, np.float32)}
+        assert _raw(address, packb({"endpoint": "get_action", "data": wrong}))["ok"] is False
+        reply = _raw(address, packb({"endpoint": "ping"}))  # still alive
+        assert reply["ok"] and reply["result"]["chunk_size"] == 16
+        assert srv.errors == 8
+    finally:
+        _raw(address, packb({"endpoint": "kill"}))
+        thread.join(5)
+    assert not thread.is_alive()
+
+
+def test_client_times_out_without_server():
+    with pytest.raises(TimeoutError):
+        PolicyClient("tcp://127.0.0.1:9", timeout_s=0.5)
+
+
+def test_expert_cannot_be_served():
+    from sim_eval.policies import ExpertPolicy
+
+    with pytest.raises(ValueError, match="ground-truth"):
+        PolicyServer(ExpertPolicy("sim_eval.testing:make_toy_expert"), "127.0.0.1", 0)
