@@ -89,15 +89,22 @@ def test_water_changes_the_image_as_expected(world, renderer):
     data = world[1]
     raw = renderer.render(data, "down", None, None)["down"].astype(float)
     clear = renderer.render(data, "down", WaterParams.jerlov("I"), None, camera_depth_m=2.0)["down"]
-    murky = renderer.render(data, "down", WaterParams.jerlov("very_turbid", light_on=False), None, 2.0)[
-        "down"
-    ]
+    murky_water = WaterParams.jerlov("very_turbid", light_on=False, auto_exposure=0.0)
+    murky = renderer.render(data, "down", murky_water, None, 2.0)["down"]
     # in clear water the floor loses red relative to blue; in very turbid water 3 m away it is gone
     assert clear[..., 0].mean() / clear[..., 2].mean() < raw[..., 0].mean() / raw[..., 2].mean()
-    bs = np.array(WaterParams.jerlov("very_turbid").backscatter) * WaterParams.jerlov("very_turbid").sunlight(
-        2
-    )
+    bs = np.array(murky_water.backscatter) * murky_water.sunlight(2.0)
     np.testing.assert_allclose(murky[32, 10] / 255.0, bs, atol=0.03)
+
+
+def test_two_renderers_in_one_process_alternate(world, renderer):
+    model, data = world
+    first = renderer.render(data, ["down"], None, None)["down"]
+    with CameraRenderer(model, width=96, height=64) as other:
+        second = other.render(data, ["down"], None, None)["down"]
+        again = renderer.render(data, ["down"], None, None)["down"]
+    np.testing.assert_array_equal(first, second)
+    np.testing.assert_array_equal(first, again)
 
 
 def test_unknown_camera_lists_cameras(world, renderer):

@@ -12,21 +12,21 @@ def _flat(value, depth, size=8):
 
 
 def test_zero_distance_leaves_colour_unchanged_at_surface():
-    water = WaterParams.jerlov("coastal", ambient=0.0, sun_surface=1.0)
+    water = WaterParams.jerlov("coastal", ambient=0.0, sun_surface=1.0, auto_exposure=0.0)
     rgb = np.random.default_rng(0).uniform(0, 1, (6, 7, 3)).astype(np.float32)
     out = apply_underwater_optics(rgb, np.zeros((6, 7), np.float32), water, camera_depth_m=0.0)
     np.testing.assert_allclose(out, rgb, atol=1e-6)
 
 
 def test_large_distance_gives_backscatter_colour():
-    water = WaterParams.jerlov("turbid", ambient=0.0)
+    water = WaterParams.jerlov("turbid", ambient=0.0, auto_exposure=0.0)
     rgb, depth = _flat(0.9, 200.0)
     out = apply_underwater_optics(rgb, depth, water, camera_depth_m=0.0)
     np.testing.assert_allclose(out[3, 3], water.backscatter, atol=1e-5)
 
 
 def test_hand_computed_beer_lambert_with_sunlight_fade():
-    water = WaterParams.jerlov("I", ambient=0.0)
+    water = WaterParams.jerlov("I", ambient=0.0, auto_exposure=0.0)
     J, d, z = 0.6, 4.0, 10.0
     rgb, depth = _flat(J, d)
     out = apply_underwater_optics(rgb, depth, water, camera_depth_m=z)
@@ -38,7 +38,7 @@ def test_hand_computed_beer_lambert_with_sunlight_fade():
 
 
 def test_red_fades_fastest_in_clear_water():
-    water = WaterParams.jerlov("I", ambient=0.0)
+    water = WaterParams.jerlov("I", ambient=0.0, auto_exposure=0.0)
     rgb, depth = _flat(0.8, 5.0)
     out = apply_underwater_optics(rgb, depth, water, camera_depth_m=0.0)
     direct = out[0, 0] - np.array(water.backscatter) * (1 - np.exp(-water.c * 5.0))
@@ -46,7 +46,7 @@ def test_red_fades_fastest_in_clear_water():
 
 
 def test_sky_pixels_become_backscatter_and_deeper_is_darker():
-    water = WaterParams.jerlov("coastal")
+    water = WaterParams.jerlov("coastal", auto_exposure=0.0)
     rgb, depth = _flat(0.5, 3.0)
     sky = np.zeros(depth.shape, bool)
     sky[:2] = True
@@ -65,7 +65,9 @@ def test_uint8_in_uint8_out_and_bad_shapes():
 
 
 def test_vehicle_light_lights_near_objects_deep_with_a_cone():
-    dark = WaterParams.jerlov("coastal", ambient=0.0, light_on=False, light_backscatter=0.0)
+    dark = WaterParams.jerlov(
+        "coastal", ambient=0.0, light_on=False, light_backscatter=0.0, auto_exposure=0.0
+    )
     lit = dark.replace(light_on=True, light_strength=2.0, light_cone_deg=30.0)
     ray, cos_axis = pixel_rays(64, 64, 90.0)
     rgb = np.full((64, 64, 3), 0.7, np.float32)
@@ -78,6 +80,29 @@ def test_vehicle_light_lights_near_objects_deep_with_a_cone():
     assert on[0, 0].mean() < 0.01  # outside the 30 deg cone (corner of a 90 deg image)
     far = apply_underwater_optics(rgb, np.full((64, 64), 6.0, np.float32), lit, 60.0, **kw)
     assert far[32, 32].mean() < on[32, 32].mean() / 10  # inverse square + attenuation
+
+
+def test_auto_exposure_brightens_deep_water_within_bounds():
+    rgb = np.random.default_rng(0).uniform(0.2, 0.9, (32, 32, 3)).astype(np.float32)
+    depth = np.full((32, 32), 2.0, np.float32)
+    physical = WaterParams.jerlov("coastal", auto_exposure=0.0)
+    metered = physical.replace(auto_exposure=0.5)
+    shallow = apply_underwater_optics(rgb, depth, physical, 1.0)
+    deep = apply_underwater_optics(rgb, depth, physical, 15.0)
+    deep_ae = apply_underwater_optics(rgb, depth, metered, 15.0)
+    assert deep.mean() < deep_ae.mean() < shallow.mean() * 1.5
+    # the gain is the same for every pixel: the image is a scaled copy of the physical one
+    ratio = deep_ae / deep
+    np.testing.assert_allclose(ratio, ratio.flat[0], rtol=1e-4)
+    full = apply_underwater_optics(rgb, depth, physical.replace(auto_exposure=1.0), 15.0)
+    lum = 0.2126 * full[..., 0].mean() + 0.7152 * full[..., 1].mean() + 0.0722 * full[..., 2].mean()
+    assert lum == pytest.approx(0.35, rel=0.05)
+    black = apply_underwater_optics(
+        np.zeros_like(rgb), depth, physical.replace(auto_exposure=1.0, ambient=0), 200
+    )
+    assert black.max() < 1e-3  # no light: the gain is capped, nothing is invented
+    with pytest.raises(ValueError, match="auto_exposure"):
+        physical.replace(auto_exposure=1.5)
 
 
 def test_pixel_rays_geometry():
@@ -140,6 +165,14 @@ def test_randomized_is_seeded_and_scaled():
     assert jittered.kind == "turbid" and jittered.attenuation != base.attenuation
     with pytest.raises(ValueError):
         base.randomized(np.random.default_rng(1), scale=-1)
+
+
+def test_visibility_and_min_visibility():
+    assert WaterParams.jerlov("coastal").visibility_m() == pytest.approx(np.log(50) / 0.42)
+    assert WaterParams.jerlov("very_turbid").visibility_m() < 2.0
+    for seed in range(20):
+        w = WaterParams.randomized(np.random.default_rng(seed), min_visibility_m=4.0)
+        assert w.visibility_m() >= 4.0 - 1e-9
 
 
 def test_invalid_params_rejected():

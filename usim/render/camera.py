@@ -8,12 +8,15 @@ GL context and one `mjvScene`; close it explicitly (or use it as a context manag
 from __future__ import annotations
 
 import logging
+import os
 
-import mujoco
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless by default; only effective before mujoco's first import
+
+import mujoco  # noqa: E402
 import numpy as np
 
-from usim.render.optics import apply_underwater_optics, pixel_rays
-from usim.render.water import WaterParams
+from usim.render.optics import apply_underwater_optics, pixel_rays  # noqa: E402
+from usim.render.water import WaterParams  # noqa: E402
 
 log = logging.getLogger(__name__)
 

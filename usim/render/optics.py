@@ -7,7 +7,8 @@ Per channel k (REFERENCE §6, the revised Jaffe-McGlamery / Akkaynak-Treibitz si
 J is the rendered colour (albedo under surface light), d the range along the pixel's ray (m), E the
 illumination reaching the object (sunlight faded with the camera's depth, plus the vehicle lamps), B the
 back-scatter colour and S the illumination of the water column (sunlight, plus lamp glare). Pixels
-without geometry (depth at the far plane) see pure back-scatter B * S.
+without geometry (depth at the far plane) see pure back-scatter B * S. A metered auto-exposure gain
+then scales the image (as a camera adapts to dim water), and marine snow and sensor noise are added.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from usim.render.water import WaterParams
 SKY_RANGE_M = 1.0e4  # range given to background pixels: T = 0 there, so they become pure back-scatter
 _LAMP_MIN_RANGE_M = 0.25  # the lamp's inverse-square law is capped inside this range (finite lamp size)
 _SNOW_RANGE_M = (0.15, 2.5)  # marine snow specks float this close to the camera
+MAX_EXPOSURE_GAIN = 8.0  # auto-exposure brightens dim scenes at most this much (then noise shows)
 
 
 def pixel_rays(width: int, height: int, fovy_deg: float) -> tuple[np.ndarray, np.ndarray]:
@@ -120,18 +122,35 @@ def apply_underwater_optics(
     out -= BS
     out *= T
     out += BS
+    gain = exposure_gain(out, water, scale)
+    if gain != 1.0:
+        out *= np.float32(gain)
 
     if rng is not None:
         if water.marine_snow > 0:
-            _add_marine_snow(out, d, water, sun, rng, cos_off_axis, scale)
-        if water.noise_std > 0:
-            out += _fast_noise(rng, out.shape, water.noise_std * float(scale))
+            _add_marine_snow(out, d, water, sun, rng, cos_off_axis, scale * np.float32(gain))
+        if water.noise_std > 0:  # read noise is amplified by the exposure gain, as in a real camera
+            out += _fast_noise(rng, out.shape, water.noise_std * float(scale) * gain)
     if as_uint8:
         out += np.float32(0.5)  # round to nearest on the cast
         np.clip(out, 0.0, 255.0, out=out)
         return out.transpose(1, 2, 0).astype(np.uint8)
     np.clip(out, 0.0, 1.0, out=out)
     return np.ascontiguousarray(out.transpose(1, 2, 0))
+
+
+def exposure_gain(planar: np.ndarray, water: WaterParams, scale: float = 1.0) -> float:
+    """Metered auto-exposure: gain = (target / mean luminance)^strength, within [1/MAX_GAIN, MAX_GAIN].
+
+    Real cameras adapt to the dim light at depth; strength 0 keeps the physical brightness, 1 meters
+    fully. Metering on a 4x-subsampled grid of the image is deterministic and costs ~20 us.
+    """
+    if water.auto_exposure <= 0:
+        return 1.0
+    grid = planar[:, ::4, ::4]
+    lum = (0.2126 * grid[0].mean() + 0.7152 * grid[1].mean() + 0.0722 * grid[2].mean()) / float(scale)
+    gain = (water.exposure_target / max(float(lum), 1e-4)) ** water.auto_exposure
+    return float(np.clip(gain, 1.0 / MAX_EXPOSURE_GAIN, MAX_EXPOSURE_GAIN))
 
 
 def _fast_noise(rng: np.random.Generator, shape: tuple[int, ...], std: float) -> np.ndarray:

@@ -71,7 +71,9 @@ class WaterParams:
     light_cone_deg: float = 45.0  # lamp half-angle; illumination fades smoothly to zero at the edge
     light_backscatter: float = 0.15  # share of lamp light scattered back into the camera (veiling glare)
     marine_snow: float = 0.0  # bright specks per 1000 pixels (0 = off)
-    noise_std: float = 0.0  # additive Gaussian sensor noise (0-1 units)
+    noise_std: float = 0.0  # additive sensor noise std (0-1 units), amplified by the exposure gain
+    auto_exposure: float = 0.5  # 0 = physical brightness; 1 = meter every image to exposure_target
+    exposure_target: float = 0.35  # mean luminance auto-exposure aims for
     kind: str = "coastal"  # the Jerlov type this was made from (for logs and dataset cards)
 
     def __post_init__(self) -> None:
@@ -85,6 +87,11 @@ class WaterParams:
             raise ValueError(f"sun_kd must be 3 non-negative values, got {self.sun_kd}")
         if not 0.0 < self.light_cone_deg < 90.0:
             raise ValueError(f"light_cone_deg must lie in (0, 90), got {self.light_cone_deg}")
+        if not 0.0 <= self.auto_exposure <= 1.0 or self.exposure_target <= 0:
+            raise ValueError(
+                f"auto_exposure must lie in [0, 1] and exposure_target be > 0, got "
+                f"{self.auto_exposure}, {self.exposure_target}"
+            )
         if self.marine_snow < 0 or self.noise_std < 0 or self.light_strength < 0:
             raise ValueError("marine_snow, noise_std and light_strength must be non-negative")
 
@@ -106,6 +113,11 @@ class WaterParams:
             np.float32
         )
 
+    def visibility_m(self, contrast: float = 0.02) -> float:
+        """Distance at which an object's own light falls to `contrast` in the clearest channel (m):
+        ln(1/contrast) / min(c), ~3.9 / c at the usual 2% threshold. Scenes use it to keep targets visible."""
+        return float(np.log(1.0 / contrast) / min(self.attenuation))
+
     # ------------------------------------------------------------------ constructors
     @classmethod
     def jerlov(cls, kind: str, **overrides: Any) -> WaterParams:
@@ -125,12 +137,20 @@ class WaterParams:
         return dataclasses.replace(self, **changes)
 
     @_hybridmethod
-    def randomized(self_or_cls, rng: np.random.Generator, scale: float = 1.0, kinds: list[str] | None = None):
+    def randomized(
+        self_or_cls,
+        rng: np.random.Generator,
+        scale: float = 1.0,
+        kinds: list[str] | None = None,
+        min_visibility_m: float | None = None,
+    ):
         """Per-seed domain randomisation of water type, turbidity and lighting.
 
         On the class (`WaterParams.randomized(rng)`): draw a water type (from `kinds`, default the three
         non-extreme types plus very turbid with a low weight), then jitter it. On an instance
         (`scene_water.randomized(rng)`): keep its type and jitter it. `scale` scales all jitter (0 = none).
+        `min_visibility_m` clears the water (scales c down) where the draw would hide things nearer than
+        that, so a task's target stays visible from its start distance.
         """
         if scale < 0:
             raise ValueError(f"scale must be >= 0, got {scale}")
@@ -150,6 +170,10 @@ class WaterParams:
         cone = float(np.clip(base.light_cone_deg + rng.normal(0.0, 8.0 * s), 15.0, 80.0))
         snow = float(max(base.marine_snow, 0.0) + rng.uniform(0.0, 1.5 * min(s, 1.0)))
         noise = float(base.noise_std + rng.uniform(0.0, 0.01 * min(s, 1.0)))
+        if min_visibility_m is not None:
+            limit = float(np.log(50.0) / min_visibility_m)  # max c_min for that visibility (2% contrast)
+            if min(c) > limit:
+                c = tuple(v * limit / min(c) for v in c)
         return dataclasses.replace(
             base,
             attenuation=c,
