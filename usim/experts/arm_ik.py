@@ -1,4 +1,4 @@
-"""Inverse kinematics for the Reach-Alpha-5-like arm (base yaw, shoulder pitch, elbow pitch, wrist roll, jaws).
+"""Inverse kinematics for the Reach-Alpha-5-like arm (base yaw, shoulder and elbow pitch, wrist roll, jaws).
 
 Two solvers:
 

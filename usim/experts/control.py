@@ -141,11 +141,16 @@ class VehicleModel:
 
 @dataclass(frozen=True)
 class VelocityGains:
-    """Gains of the body-frame velocity loop (1/s) and the attitude loop for roll/pitch levelling."""
+    """Gains of the body-frame velocity loop (1/s) and the roll/pitch levelling PD (N·m/rad, N·m·s/rad).
+
+    Levelling needs real stiffness: the arm hangs forward of the CoG, and the restoring moment of a CoB only
+    1 cm above the CoG is weak, so a rate-only loop would let the vehicle sit pitched by tens of degrees.
+    """
 
     k_lin: tuple[float, float, float] = (2.0, 2.0, 2.0)
-    k_ang: tuple[float, float, float] = (3.0, 3.0, 3.0)
-    k_level: float = 2.0  # rad/s of roll/pitch rate per rad of tilt
+    k_yaw: float = 3.0
+    k_att_p: float = 30.0
+    k_att_d: float = 8.0
 
 
 def velocity_wrench(
@@ -160,23 +165,20 @@ def velocity_wrench(
 ) -> np.ndarray:
     """Body wrench that drives the body velocity to ``v_des`` and the yaw rate to ``yaw_rate_des``.
 
-    wrench = M·K·(v_des − v) + D(v_des)·v_des − g(R): damping feed-forward makes the cruise speed exact
-    without an integrator, and the restoring term cancels net buoyancy so depth holds at zero error.
-    Roll and pitch are commanded level (rates proportional to tilt).
+    Translation and yaw: wrench = M·K·(ν_des − ν) + D(ν_des)·ν_des — damping feed-forward makes the cruise
+    speed right without waiting for an integrator; net buoyancy is cancelled. Roll and pitch: PD to level.
     """
     M = model.inertia6
-    w_des = np.zeros(3)
+    tau = np.zeros(6)
+    damping = np.asarray(model.linear_damping) + np.asarray(model.quadratic_damping) * np.abs(
+        np.concatenate([v_des, [0.0, 0.0, yaw_rate_des]])
+    )
+    tau[:3] = M[:3] * np.asarray(gains.k_lin) * (v_des - v_body) + damping[:3] * v_des
+    tau[5] = M[5] * gains.k_yaw * (yaw_rate_des - w_body[2]) + damping[5] * yaw_rate_des
     if level:
         roll, pitch = roll_pitch_of(R)
-        w_des[0] = -gains.k_level * roll
-        w_des[1] = -gains.k_level * pitch
-    w_des[2] = yaw_rate_des
-    nu = np.concatenate([v_body, w_body])
-    nu_des = np.concatenate([v_des, w_des])
-    k = np.array(list(gains.k_lin) + list(gains.k_ang))
-    damping = np.asarray(model.linear_damping) + np.asarray(model.quadratic_damping) * np.abs(nu_des)
-    tau = M * k * (nu_des - nu) + damping * nu_des
-    # Cancel net buoyancy (world +z) expressed in the body frame, and its restoring moment partly.
+        tau[3] = -gains.k_att_p * roll - gains.k_att_d * w_body[0]
+        tau[4] = -gains.k_att_p * pitch - gains.k_att_d * w_body[1]
     f_world = np.array([0.0, 0.0, model.net_buoyancy_n])
     tau[:3] -= R.T @ f_world
     return tau
