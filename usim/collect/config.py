@@ -18,7 +18,7 @@ CATEGORIES = ("grasping", "navigation", "transport", "tracking")
 
 @dataclass
 class CollectConfig:
-    preset: str = "usim_smoke"
+    preset: str | None = None  # required: usim_full | usim_mini | usim_smoke
     out: str | None = None
     workers: int = 1
     tasks: list[str] | None = None  # subset of the preset's tasks (default: all of them)
@@ -84,7 +84,9 @@ def parse_overrides(argv: list[str]) -> CollectConfig:
             )
     try:
         cli = OmegaConf.from_dotlist(list(argv))
-        preset_name = cli.get("preset", CollectConfig.preset)
+        preset_name = cli.get("preset", None)
+        if preset_name is None:
+            raise ConfigError(f"preset=<name> is required; valid: {sorted(PRESETS)}")
         if preset_name not in PRESETS:
             raise ConfigError(f"unknown preset {preset_name!r}; valid: {sorted(PRESETS)}")
         schema = OmegaConf.structured(CollectConfig)

@@ -29,6 +29,7 @@ def quiet_codec_logs() -> None:
         import datasets
 
         av.logging.set_level(av.logging.ERROR)
+        av.logging.set_libav_level(av.logging.ERROR)  # lerobot restores the default callback
         datasets.disable_progress_bars()
     except Exception:  # noqa: BLE001 - cosmetics only
         pass
