@@ -1,0 +1,1 @@
+"""Training: dataset opening, the accelerate loop, checkpoints with exact resume, offline APE."""

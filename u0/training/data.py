@@ -1,0 +1,93 @@
+"""Open a USIM LeRobot dataset for a policy: split by ``meta/split.json``, chunk delta timestamps, a
+feature check that names what is missing, and a sampler whose order depends only on (seed, epoch) so a
+resumed run sees the same batches."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import torch
+from torch.utils.data import Sampler
+
+SPLIT_FILE = "meta/split.json"
+EPISODES_FILE = "meta/usim_episodes.jsonl"
+
+
+def read_split(root: str | Path, split: str) -> list[int]:
+    """Episode indices of ``split`` from ``meta/split.json``."""
+    path = Path(root) / SPLIT_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found: the dataset needs a train/test split file")
+    splits = json.loads(path.read_text())
+    if split not in splits:
+        raise KeyError(f"split {split!r} not in {path}; it has {sorted(splits)}")
+    return sorted(int(i) for i in splits[split])
+
+
+def read_episode_meta(root: str | Path) -> dict[int, dict]:
+    """``meta/usim_episodes.jsonl`` as {episode_index: record} (empty when the file is absent)."""
+    path = Path(root) / EPISODES_FILE
+    if not path.is_file():
+        return {}
+    records = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return {int(r["episode_index"]): r for r in records}
+
+
+def check_features(available: Sequence[str], required: Sequence[str], root: str | Path) -> None:
+    missing = [k for k in required if k not in available]
+    if missing:
+        raise KeyError(
+            f"dataset {root} lacks feature(s) {missing} that the recipe needs; it has {sorted(available)}"
+        )
+
+
+def open_dataset(
+    root: str | Path,
+    policy,
+    split: str | None = "train",
+    video_backend: str = "pyav",
+    repo_id: str = "usim",
+    episodes: Sequence[int] | None = None,
+):
+    """LeRobotDataset of ``split`` with the policy's delta timestamps, after checking its features."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+
+    root = Path(root)
+    if not (root / "meta" / "info.json").is_file():
+        raise FileNotFoundError(f"{root} is not a LeRobot dataset (no meta/info.json)")
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    check_features(list(meta.features), policy.dataset_features(), root)
+    if episodes is None and split is not None:
+        episodes = read_split(root, split)
+    return LeRobotDataset(
+        repo_id,
+        root=root,
+        episodes=list(episodes) if episodes is not None else None,
+        delta_timestamps=policy.delta_timestamps(meta.fps),
+        video_backend=video_backend,
+    )
+
+
+def dataset_stats(root: str | Path, repo_id: str = "usim") -> dict:
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    return LeRobotDatasetMetadata(repo_id, root=Path(root)).stats
+
+
+class EpochShuffleSampler(Sampler[int]):
+    """A fresh permutation per epoch drawn from ``(seed, epoch)`` only -- reproducible after a resume."""
+
+    def __init__(self, size: int, seed: int = 0):
+        self.size, self.seed, self.epoch = size, seed, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __iter__(self) -> Iterator[int]:
+        g = torch.Generator().manual_seed(self.seed * 100_003 + self.epoch)
+        return iter(torch.randperm(self.size, generator=g).tolist())
+
+    def __len__(self) -> int:
+        return self.size
