@@ -58,15 +58,18 @@ def scene_xml(n_geoms: int, seed: int = 0) -> str:
 </mujoco>"""
 
 
-def _median_rate(fn, frames: int, repeats: int) -> float:
-    fn()  # warm-up (shader compile, texture upload)
-    rates = []
+def _median_rates(fns: dict, frames: int, repeats: int) -> dict[str, float]:
+    """Median rate of each variant; variants are interleaved per repeat so load drift hits all alike."""
+    for fn in fns.values():
+        fn()  # warm-up (shader compile, texture upload)
+    rates: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(frames):
-            fn()
-        rates.append(frames / (time.perf_counter() - t0))
-    return statistics.median(rates)
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            for _ in range(frames):
+                fn()
+            rates[name].append(frames / (time.perf_counter() - t0))
+    return {k: statistics.median(v) for k, v in rates.items()}
 
 
 def bench(n_geoms: int, size: int, frames: int, repeats: int, shadows: bool = False) -> dict[str, float]:
@@ -97,12 +100,8 @@ def bench(n_geoms: int, size: int, frames: int, repeats: int, shadows: bool = Fa
             for _ in cams:
                 apply_underwater_optics(rgb, depth, water, 7.0, rng, **geometry)
 
-        return {
-            "raw": _median_rate(raw, frames, repeats),
-            "+depth": _median_rate(with_depth, frames, repeats),
-            "+optics": _median_rate(with_optics, frames, repeats),
-            "optics": _median_rate(optics_only, frames, repeats),
-        }
+        fns = {"raw": raw, "+depth": with_depth, "+optics": with_optics, "optics": optics_only}
+        return _median_rates(fns, frames, repeats)
 
 
 def main() -> None:
@@ -113,7 +112,10 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[128, 224])
     ap.add_argument("--shadows", action="store_true", help="also measure with shadows + reflections on")
     args = ap.parse_args()
-    print(f"mujoco {mujoco.__version__}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, two cameras per step")
+    print(
+        f"mujoco {mujoco.__version__}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, two cameras per step, "
+        f"{os.cpu_count()} CPUs, load average at start {os.getloadavg()[0]:.2f}"
+    )
     print(f"median of {args.repeats} repeats x {args.frames} steps; steps/s (ms per step)")
     cols = ["raw", "+depth", "+optics", "optics"]
     print(f"| {'geoms':>5} | {'size':>4} | {'shadows':>7} | " + " | ".join(f"{c:>15}" for c in cols) + " |")
@@ -124,6 +126,7 @@ def main() -> None:
                 res = bench(n, size, args.frames, args.repeats, shadows)
                 cells = " | ".join(f"{res[c]:7.1f} ({1e3 / res[c]:5.2f})" for c in cols)
                 print(f"| {n:>5} | {size:>4} | {str(shadows):>7} | {cells} |", flush=True)
+    print(f"load average at end {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

@@ -4,7 +4,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from usim.render import CameraRenderer, WaterParams, in_view, project_point
+from usim.render import (
+    CameraRenderer,
+    WaterParams,
+    in_view,
+    pixel_directions,
+    project_point,
+    view_up_component,
+)
 
 _XML = """
 <mujoco>
@@ -93,8 +100,25 @@ def test_water_changes_the_image_as_expected(world, renderer):
     murky = renderer.render(data, "down", murky_water, None, 2.0)["down"]
     # in clear water the floor loses red relative to blue; in very turbid water 3 m away it is gone
     assert clear[..., 0].mean() / clear[..., 2].mean() < raw[..., 0].mean() / raw[..., 2].mean()
-    bs = np.array(murky_water.backscatter) * murky_water.sunlight(2.0)
-    np.testing.assert_allclose(murky[32, 10] / 255.0, bs, atol=0.03)
+    # 3 m of very turbid water leave only the veiling light, darker looking down (up component < 0)
+    up = view_up_component(pixel_directions(96, 64, 60.0), data.cam_xmat[0])[32, 10]
+    assert up < -0.8  # 34 deg off the downward axis
+    bs = np.array(murky_water.backscatter) * murky_water.sunlight(2.0) * (1 + 0.5 * up)
+    np.testing.assert_allclose(murky[32, 10] / 255.0, bs, atol=0.004)
+
+
+def test_water_is_lighter_looking_up_than_down():
+    xml = """<mujoco><visual><map znear="0.005" zfar="40"/></visual><worldbody>
+      <camera name="up" pos="0 0 -5" xyaxes="1 0 0 0 -1 0"/>
+      <camera name="down" pos="0 0 -5" xyaxes="1 0 0 0 1 0"/>
+      <geom type="sphere" size="0.1" pos="0 0 -50" contype="0" conaffinity="0"/></worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    water = WaterParams.jerlov("coastal", auto_exposure=0.0)
+    with CameraRenderer(model, 32, 32) as r:
+        images = r.render(data, ["up", "down"], water, None)
+    assert images["up"].mean() > 2 * images["down"].mean()
 
 
 def test_two_renderers_in_one_process_alternate(world, renderer):

@@ -37,6 +37,22 @@ def test_hand_computed_beer_lambert_with_sunlight_fade():
     np.testing.assert_allclose(out[0, 0], J * E * T + B * E * (1 - T), rtol=1e-5)
 
 
+def test_view_up_uses_object_depth_and_brightens_upward_water():
+    water = WaterParams.jerlov("coastal", auto_exposure=0.0)
+    rgb, depth = _flat(0.5, 2.0, size=4)
+    up = np.full((4, 4), 0.5, np.float32)  # rays rising 30 deg: objects 1 m above the 6 m deep camera
+    out = apply_underwater_optics(rgb, depth, water, 6.0, view_up=up)
+    c, kd, B = water.c, water.kd, np.array(water.backscatter)
+    T = np.exp(-c * 2.0)
+    E = water.sun_surface * np.exp(-kd * 5.0) + water.ambient
+    S = water.sunlight(6.0) * (1 + water.backscatter_up_gain * 0.5)
+    np.testing.assert_allclose(out[1, 1], 0.5 * E * T + B * S * (1 - T), rtol=1e-5)
+    down = apply_underwater_optics(rgb, depth, water, 6.0, view_up=-up)
+    assert (down[1, 1] < out[1, 1]).all()
+    with pytest.raises(ValueError, match="view_up"):
+        apply_underwater_optics(rgb, depth, water, 6.0, view_up=up[:2])
+
+
 def test_red_fades_fastest_in_clear_water():
     water = WaterParams.jerlov("I", ambient=0.0, auto_exposure=0.0)
     rgb, depth = _flat(0.8, 5.0)

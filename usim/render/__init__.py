@@ -3,7 +3,7 @@ Beer-Lambert attenuation with back-scatter, sunlight fading with depth, vehicle 
 the mp4 writer and frame composer everyone uses."""
 
 from usim.render.camera import CameraRenderer, camera_fovy_deg, camera_id, in_view, project_point
-from usim.render.optics import apply_underwater_optics, pixel_rays
+from usim.render.optics import apply_underwater_optics, pixel_directions, pixel_rays, view_up_component
 from usim.render.video import VideoWriter, best_codec, compose_frame
 from usim.render.water import JERLOV_TYPES, WaterParams
 
@@ -18,6 +18,8 @@ __all__ = [
     "camera_id",
     "compose_frame",
     "in_view",
+    "pixel_directions",
     "pixel_rays",
     "project_point",
+    "view_up_component",
 ]

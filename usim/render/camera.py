@@ -15,7 +15,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # headless by default; only effective
 import mujoco  # noqa: E402
 import numpy as np
 
-from usim.render.optics import apply_underwater_optics, pixel_rays  # noqa: E402
+from usim.render.optics import (  # noqa: E402
+    apply_underwater_optics,
+    pixel_directions,
+    pixel_rays,
+    view_up_component,
+)
 from usim.render.water import WaterParams  # noqa: E402
 
 log = logging.getLogger(__name__)
@@ -123,7 +128,7 @@ class CameraRenderer:
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
         self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
         self._depth = np.empty((self.height, self.width), dtype=np.float32)
-        self._rays: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}
+        self._rays: dict[int, tuple[float, np.ndarray, np.ndarray, np.ndarray]] = {}
         self.render_calls = 0  # mjr_render calls so far (one per camera per frame)
         near, _ = self.clip_planes()
         if near > 0.05:
@@ -141,13 +146,15 @@ class CameraRenderer:
         extent = float(self.model.stat.extent)
         return float(self.model.vis.map.znear) * extent, float(self.model.vis.map.zfar) * extent
 
-    def _camera_rays(self, cid: int) -> tuple[np.ndarray, np.ndarray]:
+    def _camera_rays(self, cid: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(range per axial depth, cos off axis, 3 x H x W unit directions), cached per camera and fovy."""
         fovy = camera_fovy_deg(self.model, cid, self.width, self.height)
         cached = self._rays.get(cid)
         if cached is None or cached[0] != fovy:
-            cached = (fovy, *pixel_rays(self.width, self.height, fovy))
+            ray, cos_axis = pixel_rays(self.width, self.height, fovy)
+            cached = (fovy, ray, cos_axis, pixel_directions(self.width, self.height, fovy))
             self._rays[cid] = cached
-        return cached[1], cached[2]
+        return cached[1], cached[2], cached[3]
 
     def linearize_depth(self, buffer: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Reverse-Z depth buffer (1 at near, 0 at far) -> metric depth along the optical axis."""
@@ -211,7 +218,7 @@ class CameraRenderer:
                 cam_depth = float(camera_depth_m[name])
             else:
                 cam_depth = float(camera_depth_m)
-            ray, cos_axis = self._camera_rays(cid)
+            ray, cos_axis, dirs = self._camera_rays(cid)
             images[name] = apply_underwater_optics(
                 rgb,
                 depth,
@@ -221,6 +228,7 @@ class CameraRenderer:
                 ray_factor=ray,
                 cos_off_axis=cos_axis,
                 sky_mask=depth >= np.float32(far * 0.999),
+                view_up=view_up_component(dirs, data.cam_xmat[cid]),
             )
         return images
 

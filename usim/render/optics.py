@@ -20,7 +20,27 @@ from usim.render.water import WaterParams
 SKY_RANGE_M = 1.0e4  # range given to background pixels: T = 0 there, so they become pure back-scatter
 _LAMP_MIN_RANGE_M = 0.25  # the lamp's inverse-square law is capped inside this range (finite lamp size)
 _SNOW_RANGE_M = (0.15, 2.5)  # marine snow specks float this close to the camera
+_MAX_OBJECT_DEPTH_BELOW_M = 100.0  # cap on how far below the camera an object's sunlight is evaluated
 MAX_EXPOSURE_GAIN = 8.0  # auto-exposure brightens dim scenes at most this much (then noise shows)
+
+
+def pixel_directions(width: int, height: int, fovy_deg: float) -> np.ndarray:
+    """3 x H x W unit ray directions in the camera frame (x right, y up, looking along -z)."""
+    f = 0.5 * height / np.tan(np.deg2rad(fovy_deg) / 2.0)
+    x = (np.arange(width, dtype=np.float64) + 0.5 - 0.5 * width) / f
+    y = (np.arange(height, dtype=np.float64) + 0.5 - 0.5 * height) / f  # image rows run down
+    X, Y = np.meshgrid(x, -y)
+    dirs = np.stack([X, Y, -np.ones_like(X)])
+    return (dirs / np.linalg.norm(dirs, axis=0, keepdims=True)).astype(np.float32)
+
+
+def view_up_component(directions: np.ndarray, cam_xmat: np.ndarray) -> np.ndarray:
+    """World-up (z) component of each pixel's ray given the camera's 3x3 camera-to-world rotation."""
+    r = np.asarray(cam_xmat, dtype=np.float64).reshape(3, 3)[2]
+    up = np.multiply(directions[0], np.float32(r[0]))
+    up += np.float32(r[1]) * directions[1]
+    up += np.float32(r[2]) * directions[2]
+    return up
 
 
 def pixel_rays(width: int, height: int, fovy_deg: float) -> tuple[np.ndarray, np.ndarray]:
@@ -56,6 +76,7 @@ def apply_underwater_optics(
     ray_factor: np.ndarray | None = None,
     cos_off_axis: np.ndarray | None = None,
     sky_mask: np.ndarray | None = None,
+    view_up: np.ndarray | None = None,
 ) -> np.ndarray:
     """Turn an in-air render into an underwater image.
 
@@ -67,6 +88,10 @@ def apply_underwater_optics(
     rng: drives marine snow and sensor noise; None switches both off (output then fully deterministic).
     ray_factor / cos_off_axis: per-pixel geometry from `pixel_rays` (the renderer passes them); without
         them the depth is taken as the range and the lamp as uniform over the image.
+    view_up: H x W world-up component of each pixel's unit ray (`CameraRenderer` passes it). With it,
+        sunlight on an object fades with the object's own depth (z_cam + d * up) rather than the
+        camera's, and the water looks brighter towards the surface than towards the seabed
+        (S scaled by 1 + backscatter_up_gain * up).
     """
     as_uint8 = rgb_float.dtype == np.uint8
     if rgb_float.ndim != 3 or rgb_float.shape[2] != 3:
@@ -94,6 +119,24 @@ def apply_underwater_optics(
     sun = water.sunlight(camera_depth_m)  # (3,): light on objects and on the water column
     sun3 = sun[:, None, None]
     B = (np.asarray(water.backscatter, dtype=np.float32) * scale)[:, None, None]
+    if view_up is not None:
+        if view_up.shape != d.shape:
+            raise ValueError(f"view_up shape {view_up.shape} does not match image shape {d.shape}")
+        # sunlight at each object's own depth below the surface; background pixels have T = 0 anyway
+        obj_depth = np.multiply(d, view_up, dtype=np.float32)
+        np.subtract(np.float32(max(float(camera_depth_m), 0.0)), obj_depth, out=obj_depth)
+        np.clip(obj_depth, 0.0, max(float(camera_depth_m), 0.0) + _MAX_OBJECT_DEPTH_BELOW_M, out=obj_depth)
+        E_sun = np.multiply(obj_depth[None], -water.kd[:, None, None])
+        np.exp(E_sun, out=E_sun)
+        E_sun *= np.float32(water.sun_surface)
+        E_sun += np.float32(water.ambient)
+        # the light field underwater is brightest overhead: water looks lighter looking up than down
+        column = np.multiply(view_up, np.float32(water.backscatter_up_gain), dtype=np.float32)
+        column += np.float32(1.0)
+        BS = np.multiply(column[None], B * sun3)
+    else:
+        E_sun = sun3
+        BS = B * sun3
     lamp_on = water.light_on and water.light_strength > 0
     cone = None
     if lamp_on:
@@ -108,16 +151,13 @@ def apply_underwater_optics(
         np.divide(cone, reach, out=reach)
         reach *= np.float32(water.light_strength)
         out = np.multiply(T, reach[None])
-        out += sun3
+        out += E_sun
         out *= J
     else:
-        out = np.multiply(J, sun3)
+        out = np.multiply(J, E_sun)
     if lamp_on and water.light_backscatter > 0:
         # glare: the lamp-lit water column in front of the camera adds to the veiling light
-        BS = np.multiply(cone[None], B * np.float32(water.light_strength * water.light_backscatter))
-        BS += B * sun3
-    else:
-        BS = B * sun3
+        BS = BS + np.multiply(cone[None], B * np.float32(water.light_strength * water.light_backscatter))
     # I = J E T + B S (1 - T) = T (J E - B S) + B S
     out -= BS
     out *= T

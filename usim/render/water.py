@@ -66,6 +66,7 @@ class WaterParams:
     sun_surface: float = 1.0  # sunlight intensity just below the surface (1 = as rendered)
     sun_kd: RGB | None = None  # down-welling diffuse attenuation Kd (1/m); None -> KD_OVER_C * c
     ambient: float = 0.04  # light floor (sky glow, multiple scattering) so deep scenes are not pure black
+    backscatter_up_gain: float = 0.5  # water column S x (1 + gain * up): lighter looking up, darker down
     light_on: bool = False  # vehicle lamps, placed at the camera and pointing along its axis
     light_strength: float = 1.5  # lamp illumination at 1 m on the axis (in units of surface sunlight)
     light_cone_deg: float = 45.0  # lamp half-angle; illumination fades smoothly to zero at the edge
@@ -87,6 +88,8 @@ class WaterParams:
             raise ValueError(f"sun_kd must be 3 non-negative values, got {self.sun_kd}")
         if not 0.0 < self.light_cone_deg < 90.0:
             raise ValueError(f"light_cone_deg must lie in (0, 90), got {self.light_cone_deg}")
+        if not 0.0 <= self.backscatter_up_gain < 1.0:
+            raise ValueError(f"backscatter_up_gain must lie in [0, 1), got {self.backscatter_up_gain}")
         if not 0.0 <= self.auto_exposure <= 1.0 or self.exposure_target <= 0:
             raise ValueError(
                 f"auto_exposure must lie in [0, 1] and exposure_target be > 0, got "
