@@ -181,3 +181,40 @@ class ToyPolicy:
         if not self._queue:
             self._queue = list(self.predict_action_chunk(obs))
         return self._queue.pop(0)
+
+
+TINY_U0 = {
+    "action_expert": {
+        "name": "flow_dit",
+        "num_layers": 2,
+        "num_heads": 2,
+        "head_dim": 16,
+        "output_dim": 32,
+        "hidden_size": 32,
+        "num_future_tokens": 4,
+        "num_embodiments": 1,
+        "vl_layers": 1,
+        "vl_head_dim": 32,
+    },
+    "sensor_encoder": {"name": "category_mlp", "hidden_dim": 32, "num_embodiments": 1},
+}
+
+
+def tiny_u0_checkpoint(path, stats: dict | None = None, cap: bool = True):
+    """Save a random-init ~0.8M-parameter U0 (u0's tiny backbone, a 2-layer DiT) at ``path``; return it.
+
+    ``stats`` are LeRobot ``meta/stats.json`` statistics; default: actions and CAP targets in [-1, 1].
+    Through u0's public API only, so it is exactly what ``u0.load_policy`` opens.
+    """
+    from u0 import U0Config, U0Policy
+
+    if stats is None:
+        stats = {
+            "action": {"min": -np.ones(13), "max": np.ones(13)},
+            "observation.target_pose": {"min": -np.ones(6), "max": np.ones(6)},
+            "observation.state": {"min": -np.ones(29), "max": np.ones(29)},
+        }
+    cfg = U0Config(**TINY_U0, head={"name": "cap"} if cap else None)
+    policy = U0Policy.from_dataset_stats(cfg, stats)
+    policy.save_pretrained(path)
+    return policy

@@ -1,0 +1,82 @@
+"""Offline APE: the per-frame formula by hand, and the dataset path against labels computed independently."""
+
+import numpy as np
+import pytest
+import torch
+
+from sim_eval.offline import _frame_subset, evaluate_offline, frame_ape, offline_table
+
+
+def test_frame_ape_by_hand_with_padding():
+    pred = torch.zeros(2, 3, 2)
+    label = torch.tensor([[[1.0, 1.0], [2.0, 0.0], [9.0, 9.0]], [[0.0, 0.0], [0.0, 0.0], [0.0, 3.0]]])
+    pad = torch.tensor([[False, False, True], [False, False, False]])
+    # frame 0: steps 0,1 valid: (1 + 2) / 2 = 1.5 ; frame 1: (0 + 0 + 4.5) / 3 = 1.5
+    np.testing.assert_allclose(frame_ape(pred, label, pad).numpy(), [1.5, 1.5])
+    with pytest.raises(ValueError):
+        frame_ape(pred, label[:, :2], None)
+
+
+def test_frame_subset_is_deterministic_and_even():
+    assert _frame_subset(10, 1, 0) == list(range(10))
+    assert _frame_subset(10, 3, 0) == [0, 3, 6, 9]
+    assert _frame_subset(100, 1, 5) == [0, 25, 50, 74, 99]
+
+
+@pytest.fixture(scope="module")
+def synth(tmp_path_factory):
+    from u0.testing import write_synthetic_dataset
+
+    root = tmp_path_factory.mktemp("synth") / "ds"
+    write_synthetic_dataset(root, num_episodes=4, episode_length=12, image_size=16, test_episodes=(2, 3))
+    return root
+
+
+class _Fixed:
+    """Wraps a tiny U0 but predicts a fixed normalised chunk (zeros) or the label itself (oracle)."""
+
+    def __init__(self, inner, oracle: bool):
+        self.inner, self.oracle = inner, oracle
+        self.normalizer, self.action_key = inner.normalizer, inner.action_key
+
+    def delta_timestamps(self, fps):
+        return self.inner.delta_timestamps(fps)
+
+    def eval(self):
+        return self
+
+    def sample_actions(self, batch, generator=None):
+        label = self.normalizer.normalize("action", batch["action"].float())
+        return label if self.oracle else torch.zeros_like(label)
+
+
+def test_offline_ape_matches_independent_labels(synth, tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from sim_eval.testing import tiny_u0_checkpoint
+    from u0.testing import make_episode
+
+    stats = LeRobotDataset("usim/ds", root=synth).meta.stats
+    tiny = tiny_u0_checkpoint(tmp_path / "ck", stats)
+    assert evaluate_offline(_Fixed(tiny, oracle=True), synth)["overall"]["ape"] == pytest.approx(
+        0.0, abs=1e-10
+    )
+    res = evaluate_offline(_Fixed(tiny, oracle=False), synth, batch_size=5)
+    # expected: labels of the test episodes (2, 3) normalised min-max with the dataset stats, chunk t..t+15
+    lo, hi = np.asarray(stats["action"]["min"]), np.asarray(stats["action"]["max"])
+    per_cat = {}
+    for e in (2, 3):
+        ep = make_episode(e, 12, 16)
+        a = (ep.action - (hi + lo) / 2) / np.where((hi - lo) / 2 < 1e-6, 1, (hi - lo) / 2)
+        frames = [np.mean(a[t : t + 16] ** 2) for t in range(12)]  # steps past the end are masked
+        per_cat.setdefault(ep.category, []).extend(frames)
+    for cat, vals in per_cat.items():
+        assert res["by_category"][cat]["ape"] == pytest.approx(np.mean(vals), rel=1e-4)
+        assert res["by_category"][cat]["frames"] == 12
+    assert res["overall"]["ape"] == pytest.approx(np.mean(sum(per_cat.values(), [])), rel=1e-4)
+    assert res["frames"] == 24 and not res["has_cap"]
+    # the real tiny U0 with its CAP head runs end to end and reports the CAP error
+    real = evaluate_offline(tiny, synth, max_frames=6)
+    assert real["frames"] == 6 and real["has_cap"] and real["overall"]["cap_pos_err_m"] > 0
+    table = offline_table([("tiny", real)])
+    assert "| Model | Navigation | Grasping | Transport | Tracking | Overall |" in table
