@@ -194,9 +194,8 @@ def offline_table(runs: Sequence[tuple[str, Mapping[str, Any]]]) -> str:
         for name, r in cap_runs:
             cells = []
             for m in [r["by_category"].get(c) for c in order] + [r["overall"]]:
-                cells.append(
-                    f"{cell(m, 'cap_mse')} / {cell(m, 'cap_pos_err_m', '{:.3f}')} / {cell(m, 'cap_rot_err_rad', '{:.3f}')}"
-                )
+                pos, rot = cell(m, "cap_pos_err_m", "{:.3f}"), cell(m, "cap_rot_err_rad", "{:.3f}")
+                cells.append(f"{cell(m, 'cap_mse')} / {pos} / {rot}")
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
