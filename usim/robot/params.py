@@ -141,8 +141,8 @@ class ArmParams:
     link_radius: float = 0.02
     joints: tuple[JointParams, ...] = (
         JointParams("arm_yaw", -1.5, 1.5, 0.5, 60.0, 4.0, 9.0),
-        JointParams("arm_shoulder", -0.3, 1.8, 0.5, 80.0, 4.0, 9.0),
-        JointParams("arm_elbow", -0.2, 2.4, 0.5, 60.0, 3.0, 9.0),
+        JointParams("arm_shoulder", -0.3, 1.8, 0.5, 200.0, 6.0, 9.0),
+        JointParams("arm_elbow", -0.2, 2.4, 0.5, 120.0, 4.0, 9.0),
         JointParams("arm_roll", -3.14, 3.14, 1.0, 10.0, 0.5, 4.0),
         JointParams("jaws", 0.0, 0.03, 0.05, 1500.0, 30.0, 40.0),
     )

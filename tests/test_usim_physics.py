@@ -1,0 +1,126 @@
+"""Physics checks of the vehicle (no cameras): surge speed, rest drift, self-righting, yaw, surface,
+current, determinism and blow-up handling. Each prints its figure."""
+
+import numpy as np
+import pytest
+
+from usim.physics.hydro import CurrentParams
+from usim.sim import SimConfig, Simulator
+
+
+def _sim(robot="arm", **cfg) -> Simulator:
+    return Simulator("test_basin", robot=robot, config=SimConfig(**cfg))
+
+
+def _action(sim: Simulator, thrusters=None) -> np.ndarray:
+    a = np.zeros(13)
+    if sim.kind == "arm":
+        a[:5] = sim.joint_targets_to_action(sim.config.home_joints)
+    if thrusters is not None:
+        a[5:] = thrusters
+    return a
+
+
+def _run(sim, a, seconds):
+    for _ in range(int(round(seconds / sim.control_dt))):
+        sim.step(a)
+
+
+@pytest.mark.parametrize("robot", ["arm", "stereo"])
+def test_full_forward_settles_at_surge_speed(robot):
+    sim = _sim(robot)
+    sim.set_robot_pose([-9.0, -8.0, -3.0], yaw=0.0)
+    a = _action(sim, sim.allocator.commands([1e4, 0, 0, 0, 0, 0]))
+    _run(sim, a, 10.0)
+    u1 = sim.robot_velocity()[0][0]
+    _run(sim, a, 2.0)
+    u2 = sim.robot_velocity()[0][0]
+    rpy = sim.robot_rpy()
+    tilt = np.degrees(rpy[:2]).round(2)
+    print(f"{robot}: full forward surge {u2:.3f} m/s (2 s earlier {u1:.3f}); roll/pitch {tilt} deg")
+    assert 0.7 <= u2 <= 1.6
+    assert abs(u2 - u1) < 0.02  # settled
+    assert np.all(np.abs(rpy[:2]) < np.radians(5))
+
+
+def test_rest_drift_is_small_and_upward():
+    sim = _sim("arm")
+    sim.set_robot_pose([0.0, 0.0, -3.0])
+    a = _action(sim)
+    _run(sim, a, 3.0)
+    z0 = sim.robot_pose()[0][2]
+    _run(sim, a, 10.0)
+    vz = (sim.robot_pose()[0][2] - z0) / 10.0
+    print(f"rest: vertical drift {vz * 100:.2f} cm/s (net buoyancy {sim.robot_params.hull.net_buoyancy_n} N)")
+    assert 0.0 < vz < 0.05
+    assert np.all(np.abs(sim.robot_rpy()[:2]) < np.radians(2))
+
+
+def test_roll_pitch_disturbance_returns_to_level():
+    sim = _sim("arm")
+    sim.set_robot_pose([0.0, 0.0, -3.0], roll=0.4, pitch=-0.3)
+    a = _action(sim)
+    start = np.degrees(sim.robot_rpy()[:2])
+    _run(sim, a, 25.0)
+    end = np.degrees(sim.robot_rpy()[:2])
+    print(f"roll/pitch {start.round(1)} deg -> after 25 s {end.round(2)} deg")
+    assert np.all(np.abs(end) < 3.0)
+
+
+def test_yaw_command_spins():
+    sim = _sim("stereo")
+    sim.set_robot_pose([0.0, 0.0, -3.0])
+    a = _action(sim, sim.allocator.commands([0, 0, 0, 0, 0, 5.0]))
+    _run(sim, a, 6.0)
+    r = sim.robot_velocity()[1][2]
+    print(f"yaw wrench 5 N·m: yaw rate {r:.3f} rad/s, depth change {sim.robot_pose()[0][2] + 3.0:+.3f} m")
+    assert r > 0.3
+
+
+def test_floats_at_the_surface_partly_submerged():
+    sim = _sim("stereo")
+    sim.set_robot_pose([0.0, 0.0, -0.5])
+    _run(sim, _action(sim), 30.0)
+    z = sim.robot_pose()[0][2]
+    frac = sim.hydro.submerged_fraction(sim.data)
+    print(f"after 30 s from 0.5 m depth: z = {z:.3f} m, submerged fraction {frac:.3f}")
+    assert 0.8 < frac < 1.0 and -0.2 < z < 0.2
+
+
+def test_current_carries_the_vehicle():
+    sim = _sim("stereo", current=CurrentParams(mean=(0.3, 0.0, 0.0)))
+    sim.reset(0)
+    sim.set_robot_pose([0.0, 0.0, -3.0])
+    _run(sim, _action(sim), 20.0)
+    v_world = sim.robot_pose()[1] @ sim.robot_velocity()[0]
+    print(f"mean current 0.3 m/s: vehicle world velocity {v_world.round(3)} m/s")
+    assert 0.25 < v_world[0] < 0.32
+
+
+def test_same_seed_same_trajectory():
+    rng = np.random.default_rng(0)
+    acts = np.clip(rng.normal(0, 0.5, size=(20, 13)), -1, 1)
+    states = []
+    for _ in range(2):
+        sim = _sim("arm")
+        sim.reset(11)
+        for a in acts:
+            sim.step(a)
+        states.append((sim.data.qpos.copy(), sim.state_vector()))
+    assert np.array_equal(states[0][0], states[1][0]) and np.array_equal(states[0][1], states[1][1])
+
+
+def test_blow_up_is_detected_and_state_stays_finite():
+    sim = _sim("stereo")
+    a = _action(sim)
+    sim.step(a)
+    sim.data.qvel[:6] = 1e6  # a violent kick
+    sim.step(a)
+    print(f"failure: {sim.failure}")
+    assert sim.failure is not None and "blow-up" in sim.failure
+    assert np.all(np.isfinite(sim.data.qpos)) and np.all(np.isfinite(sim.state_vector()))
+    with pytest.raises(RuntimeError):
+        sim.step(a)
+    sim.reset(0)
+    sim.step(a)
+    assert sim.failure is None
