@@ -67,8 +67,9 @@ class OfflineConfig:
     split: str = "test"
     out: str = ""
     batch_size: int = 32
-    max_frames: int = 0  # 0 = every frame of the split; N = a deterministic subsample of N frames
-    frame_stride: int = 1  # evaluate every k-th frame of each episode
+    max_frames: int = 0  # 0 = every (strided) frame of the split; N = the first N of them
+    frame_stride: int = 1  # evaluate every k-th frame of the split
+    cap: bool = True  # also report the CAP target error when the policy has a CAP head
     device: str = "cpu"
     num_workers: int = 0
 

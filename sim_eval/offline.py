@@ -2,21 +2,21 @@
 
     python -m sim_eval.offline policy=<checkpoint dir> data.root=<dataset dir> split=test [out=...]
 
-APE of one frame = mean squared error between the predicted and the labelled 16-step action chunk, both
-normalised with the *policy's own* normaliser (min-max to [-1, 1] for U0 and GR00T), over the chunk steps
-that lie inside the episode (LeRobot's ``action_is_pad`` masks the rest). A category's APE is the mean over
-its frames; the overall APE is the mean over all frames (frame-weighted: the paper's overall 0.0359 is its
-category APEs weighted by the test set's frame shares). When the policy has a CAP head, the CAP target
-error is reported too (normalised MSE, position error in m, mean absolute angle error in rad).
+APE itself is ``u0.ape.offline_ape`` (one implementation, shared with training's final evaluation): the
+MSE between predicted and labelled 16-step chunks, both normalised with the policy's own normaliser, over
+the chunk steps inside the episode (``action_is_pad`` masks the rest), averaged over frames per category
+and overall (frame-weighted: the paper's overall 0.0359 is its category APEs weighted by the test set's
+frame shares). sim_eval adds the CAP target error when the policy has a CAP head (a second pass over the
+same frames; ``cap=false`` skips it), and writes the paper's table.
 """
 
 from __future__ import annotations
 
 import inspect
-import json
 import math
 import sys
 import time
+from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -31,54 +31,70 @@ from .results import dump_json, write_atomic
 TARGET_KEY = "observation.target_pose"
 
 
-def frame_ape(pred: torch.Tensor, label: torch.Tensor, is_pad: torch.Tensor | None) -> torch.Tensor:
-    """(B, H, D) normalised predictions and labels, (B, H) padding mask -> (B,) per-frame MSE."""
-    if pred.shape != label.shape:
-        raise ValueError(f"prediction {tuple(pred.shape)} and label {tuple(label.shape)} differ")
-    sq = (pred.float() - label.float()) ** 2
-    valid = torch.ones(sq.shape[:2], dtype=sq.dtype, device=sq.device)
-    if is_pad is not None:
-        valid = (~is_pad.bool()).to(sq.dtype)
-    per_step = sq.mean(dim=-1) * valid
-    return per_step.sum(dim=1) / valid.sum(dim=1).clamp(min=1.0)
-
-
 def _wrap(angle: torch.Tensor) -> torch.Tensor:
     return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi
 
 
-def read_split(root: Path, split: str) -> list[int]:
-    path = root / "meta" / "split.json"
-    if not path.exists():
-        raise ConfigError(f"{root} has no meta/split.json (is it a USIM dataset?)")
-    splits = json.loads(path.read_text())
-    if split not in splits:
-        raise ConfigError(f"unknown split {split!r}; the dataset has: {', '.join(splits)}")
-    return [int(e) for e in splits[split]]
+def _has_cap(policy: Any) -> bool:
+    sample = getattr(policy, "sample_actions", None)
+    return (
+        sample is not None
+        and "return_target" in inspect.signature(sample).parameters
+        and getattr(policy, "cap", None) is not None
+    )
 
 
-def read_episode_categories(root: Path) -> dict[int, dict[str, Any]]:
-    path = root / "meta" / "usim_episodes.jsonl"
-    if not path.exists():
-        raise ConfigError(f"{root} has no meta/usim_episodes.jsonl (task id and category per episode)")
-    out = {}
-    for line in path.read_text().splitlines():
-        if line.strip():
-            rec = json.loads(line)
-            out[int(rec["episode_index"])] = rec
-    return out
+@torch.no_grad()
+def cap_errors(
+    policy: Any,
+    root: str | Path,
+    split: str = "test",
+    batch_size: int = 32,
+    frame_stride: int = 1,
+    max_frames: int | None = None,
+    seed: int = 0,
+    num_workers: int = 0,
+    video_backend: str = "pyav",
+) -> dict[str, dict[str, float]]:
+    """CAP target error per category and overall, on the same frames as ``u0.ape.offline_ape``.
 
+    ``cap_mse``: MSE of the normalised 6-d target; ``cap_pos_err_m``: |Δt| in metres;
+    ``cap_rot_err_rad``: mean |wrapped Δ(roll, pitch, yaw)|.
+    """
+    from u0.training.data import open_dataset, read_episode_meta, read_split
 
-def _frame_subset(n: int, stride: int, max_frames: int) -> list[int]:
-    idx = list(range(0, n, max(1, stride)))
-    if max_frames and len(idx) > max_frames:  # evenly spaced: deterministic and covers every episode
-        pick = np.linspace(0, len(idx) - 1, max_frames).round().astype(int)
-        idx = [idx[i] for i in np.unique(pick)]
-    return idx
-
-
-def _to_device(batch: Mapping[str, Any], device: torch.device) -> dict[str, Any]:
-    return {k: (v.to(device) if isinstance(v, torch.Tensor) else v) for k, v in batch.items()}
+    root = Path(root)
+    ds = open_dataset(root, policy, split=None, episodes=read_split(root, split), video_backend=video_backend)
+    indices = list(range(0, len(ds), frame_stride))[: max_frames or None]
+    loader = torch.utils.data.DataLoader(
+        torch.utils.data.Subset(ds, indices),
+        batch_size=batch_size,
+        num_workers=num_workers,
+        multiprocessing_context="forkserver" if num_workers > 0 else None,
+    )
+    categories = {i: r.get("category", "unknown") for i, r in read_episode_meta(root).items()}
+    key = getattr(policy.config, "target_key", TARGET_KEY)
+    generator = torch.Generator().manual_seed(seed)
+    was_training = policy.training
+    policy.eval()
+    sums: dict[str, np.ndarray] = defaultdict(lambda: np.zeros(3))
+    counts: dict[str, int] = defaultdict(int)
+    try:
+        for batch in loader:
+            _actions, pred = policy.sample_actions(batch, generator=generator, return_target=True)
+            pred, true = pred.float().cpu(), batch[key].float()
+            mse = ((pred - policy.normalizer.normalize(key, true)) ** 2).mean(-1)
+            phys = policy.normalizer.unnormalize(key, pred)
+            pos = torch.linalg.norm(phys[:, :3] - true[:, :3], dim=-1)
+            rot = _wrap(phys[:, 3:6] - true[:, 3:6]).abs().mean(-1)
+            for ep, m, p, r in zip(batch["episode_index"].tolist(), mse.tolist(), pos.tolist(), rot.tolist()):
+                for group in (categories.get(int(ep), "unknown"), "overall"):
+                    sums[group] += (m, p, r)
+                    counts[group] += 1
+    finally:
+        policy.train(was_training)
+    names = ("cap_mse", "cap_pos_err_m", "cap_rot_err_rad")
+    return {g: dict(zip(names, (sums[g] / counts[g]).tolist())) for g in counts}
 
 
 def evaluate_offline(
@@ -90,90 +106,48 @@ def evaluate_offline(
     frame_stride: int = 1,
     num_workers: int = 0,
     seed: int = 0,
-    log=None,
+    cap: bool = True,
+    video_backend: str = "pyav",
 ) -> dict[str, Any]:
-    """APE (and CAP error) of ``policy`` on ``split`` of the USIM dataset at ``root``."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    """APE (``u0.ape.offline_ape``, the one implementation) plus the CAP error when the policy has CAP."""
+    from u0.ape import offline_ape
 
-    for need in ("sample_actions", "normalizer", "delta_timestamps"):
+    for need in ("sample_actions", "normalizer", "delta_timestamps", "dataset_features"):
         if not hasattr(policy, need):
             raise TypeError(
                 f"offline APE needs a u0 BasePolicy (missing {need!r}); got {type(policy).__name__}"
             )
-    root = Path(root)
-    episodes = read_split(root, split)
-    meta = read_episode_categories(root)
-    info = json.loads((root / "meta" / "info.json").read_text())
-    fps = float(info["fps"])
-    action_key = getattr(policy, "action_key", "action")
-    ds = LeRobotDataset(
-        f"usim/{root.name}", root=root, episodes=episodes, delta_timestamps=policy.delta_timestamps(fps)
-    )
-    subset = torch.utils.data.Subset(ds, _frame_subset(len(ds), frame_stride, max_frames))
-    loader = torch.utils.data.DataLoader(
-        subset, batch_size=batch_size, shuffle=False, num_workers=num_workers
-    )
-    wants_target = "return_target" in inspect.signature(policy.sample_actions).parameters
-    has_cap = wants_target and getattr(policy, "cap", None) is not None
-    target_key = getattr(getattr(policy, "config", None), "target_key", TARGET_KEY)
-    device = next(policy.parameters()).device if hasattr(policy, "parameters") else torch.device("cpu")
-    policy.eval()
-    generator = torch.Generator().manual_seed(seed)  # the flow's noise: fixed, so APE reproduces
-
-    ape: list[torch.Tensor] = []
-    cats: list[str] = []
-    cap_mse: list[torch.Tensor] = []
-    cap_pos: list[torch.Tensor] = []
-    cap_rot: list[torch.Tensor] = []
     t0 = time.perf_counter()
-    with torch.no_grad():
-        for i, batch in enumerate(loader):
-            batch = _to_device(batch, device)
-            if has_cap:
-                pred, target = policy.sample_actions(batch, generator=generator, return_target=True)
-            else:
-                pred, target = policy.sample_actions(batch, generator=generator), None
-            label = policy.normalizer.normalize(action_key, batch[action_key].float())
-            pad = batch.get(f"{action_key}_is_pad")
-            ape.append(frame_ape(pred[..., : label.shape[-1]].float(), label, pad).cpu())
-            cats += [meta[int(e)]["category"] for e in batch["episode_index"]]
-            if target is not None and target_key in batch:
-                true = batch[target_key].float()
-                cap_mse.append(
-                    ((target.float() - policy.normalizer.normalize(target_key, true)) ** 2).mean(-1).cpu()
-                )
-                phys = policy.normalizer.unnormalize(target_key, target.float())
-                cap_pos.append(torch.linalg.norm(phys[:, :3] - true[:, :3], dim=-1).cpu())
-                cap_rot.append(_wrap(phys[:, 3:6] - true[:, 3:6]).abs().mean(-1).cpu())
-            if log is not None and i % 20 == 0:
-                log(f"offline: batch {i + 1}/{len(loader)}")
-    all_ape = torch.cat(ape).numpy() if ape else np.zeros(0)
-    cat_arr = np.array(cats)
-
-    def group(mask: np.ndarray) -> dict[str, Any]:
-        out: dict[str, Any] = {
-            "frames": int(mask.sum()),
-            "ape": float(all_ape[mask].mean()) if mask.any() else None,
-        }
-        if cap_mse:
-            for name, vals in (
-                ("cap_mse", cap_mse),
-                ("cap_pos_err_m", cap_pos),
-                ("cap_rot_err_rad", cap_rot),
-            ):
-                v = torch.cat(vals).numpy()
-                out[name] = float(v[mask].mean()) if mask.any() else None
-        return out
-
-    return {
+    common = dict(
+        split=split,
+        batch_size=batch_size,
+        frame_stride=frame_stride,
+        max_frames=max_frames or None,
+        seed=seed,
+        num_workers=num_workers,
+        video_backend=video_backend,
+    )
+    ape = offline_ape(policy, root, **common)
+    frames = ape["frames"]
+    result: dict[str, Any] = {
         "split": split,
-        "episodes": len(episodes),
-        "frames": int(len(all_ape)),
-        "has_cap": bool(cap_mse),
-        "by_category": {c: group(cat_arr == c) for c in CATEGORIES if (cat_arr == c).any()},
-        "overall": group(np.ones(len(all_ape), bool)),
-        "wall_s": time.perf_counter() - t0,
+        "frames": int(sum(frames.values())),
+        "has_cap": False,
+        "by_category": {
+            c: {"ape": ape["per_category"][c], "frames": int(frames[c])}
+            for c in (*CATEGORIES, *sorted(set(frames) - set(CATEGORIES)))
+            if c in frames
+        },
+        "overall": {"ape": ape["overall"], "frames": int(sum(frames.values()))},
     }
+    if cap and _has_cap(policy):
+        errors = cap_errors(policy, root, **common)
+        result["has_cap"] = True
+        for group, values in errors.items():
+            target = result["overall"] if group == "overall" else result["by_category"].setdefault(group, {})
+            target.update(values)
+    result["wall_s"] = time.perf_counter() - t0
+    return result
 
 
 def offline_table(runs: Sequence[tuple[str, Mapping[str, Any]]]) -> str:
@@ -216,9 +190,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             max_frames=cfg.max_frames,
             frame_stride=cfg.frame_stride,
             num_workers=cfg.num_workers,
-            log=lambda s: print(s, file=sys.stderr, flush=True),
+            cap=cfg.cap,
         )
-    except ConfigError as err:
+    except (ConfigError, KeyError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     name = policy_name(cfg.policy)

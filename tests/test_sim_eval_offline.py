@@ -1,26 +1,10 @@
-"""Offline APE: the per-frame formula by hand, and the dataset path against labels computed independently."""
+"""Offline APE through u0.ape against labels computed independently, padding included; CAP error."""
 
 import numpy as np
 import pytest
 import torch
 
-from sim_eval.offline import _frame_subset, evaluate_offline, frame_ape, offline_table
-
-
-def test_frame_ape_by_hand_with_padding():
-    pred = torch.zeros(2, 3, 2)
-    label = torch.tensor([[[1.0, 1.0], [2.0, 0.0], [9.0, 9.0]], [[0.0, 0.0], [0.0, 0.0], [0.0, 3.0]]])
-    pad = torch.tensor([[False, False, True], [False, False, False]])
-    # frame 0: steps 0,1 valid: (1 + 2) / 2 = 1.5 ; frame 1: (0 + 0 + 4.5) / 3 = 1.5
-    np.testing.assert_allclose(frame_ape(pred, label, pad).numpy(), [1.5, 1.5])
-    with pytest.raises(ValueError):
-        frame_ape(pred, label[:, :2], None)
-
-
-def test_frame_subset_is_deterministic_and_even():
-    assert _frame_subset(10, 1, 0) == list(range(10))
-    assert _frame_subset(10, 3, 0) == [0, 3, 6, 9]
-    assert _frame_subset(100, 1, 5) == [0, 25, 50, 74, 99]
+from sim_eval.offline import evaluate_offline, offline_table
 
 
 @pytest.fixture(scope="module")
@@ -38,11 +22,18 @@ class _Fixed:
     def __init__(self, inner, oracle: bool):
         self.inner, self.oracle = inner, oracle
         self.normalizer, self.action_key = inner.normalizer, inner.action_key
+        self.training = False
 
     def delta_timestamps(self, fps):
         return self.inner.delta_timestamps(fps)
 
+    def dataset_features(self):
+        return self.inner.dataset_features()
+
     def eval(self):
+        return self
+
+    def train(self, mode=True):
         return self
 
     def sample_actions(self, batch, generator=None):
