@@ -90,7 +90,12 @@ def in_view(
 
 
 class CameraRenderer:
-    """Renders named cameras of one model to uint8 images with underwater optics (one GL context)."""
+    """Renders named cameras of one model to uint8 images with underwater optics (one GL context).
+
+    Shadows, reflections, the skybox and multisampling are off by default: each costs frame rate on the
+    CPU rasteriser and the water hides what they add. `multisample=None` keeps the model's offsamples
+    (MuJoCo's default 4, anti-aliased, slower); pass 4 for videos meant for people.
+    """
 
     def __init__(
         self,
@@ -101,6 +106,7 @@ class CameraRenderer:
         reflections: bool = False,
         skybox: bool = False,
         max_geom: int = 10000,
+        multisample: int | None = 0,
     ) -> None:
         if width <= 0 or height <= 0:
             raise ValueError(f"image size must be positive, got {width}x{height}")
@@ -115,7 +121,15 @@ class CameraRenderer:
         self._ctx = None
         self._gl = mujoco.GLContext(self.width, self.height)
         self._gl.make_current()
-        self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        # MSAA samples of the offscreen buffer, read once when the context is made: 0 renders ~1.8x faster
+        # on llvmpipe (measured on a scene); the model's own value is restored right after
+        saved_samples = int(model.vis.quality.offsamples)
+        if multisample is not None:
+            model.vis.quality.offsamples = int(multisample)
+        try:
+            self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        finally:
+            model.vis.quality.offsamples = saved_samples
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
         self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR  # reverse-Z, as mujoco.Renderer
         self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
