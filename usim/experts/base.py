@@ -176,12 +176,13 @@ class Expert:
         k_pos: float = 0.6,
         vz_max: float = 0.4,
         yaw_rate_max: float = 0.6,
+        v_ff: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float]:
         """Body velocity + yaw-rate set-points toward ``goal`` (world), displaced by ``shift``.
 
         Far from the goal the vehicle faces where it goes (what the forward camera sees leads it there) and
         only moves forward once roughly facing it; within ``face_goal_beyond`` it holds ``goal_yaw`` (or its
-        heading) and station-keeps on all axes.
+        heading) and station-keeps on all axes. ``v_ff`` (world m/s) is added for moving goals.
         """
         pos, R, _, _ = self._state
         g = np.asarray(goal, float) + shift.offset
@@ -199,6 +200,8 @@ class Expert:
             want = yaw if goal_yaw is None else goal_yaw
         if goal_yaw is not None or dh > face_goal_beyond:
             want = want + shift.yaw
+        if v_ff is not None:  # a moving goal: feed its velocity forward
+            v_w = v_w + np.asarray(v_ff, float)
         r = float(np.clip(1.2 * wrap_angle(want - yaw), -yaw_rate_max, yaw_rate_max))
         return R.T @ v_w, r
 

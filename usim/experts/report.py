@@ -48,7 +48,7 @@ def run_episode(
 
     seed = collection_seed(task_id, index, seed_base)
     t0 = time.time()
-    env = usim.make(task_id, render=render)
+    env = usim.make(task_id, cameras=render, render_mode=None)
     try:
         obs, info = env.reset(seed=seed)
         expert = make_expert(env, noise=noise, seed=seed)
