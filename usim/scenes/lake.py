@@ -32,9 +32,15 @@ class LakeScene(ProceduralScene):
     sun_diffuse = 0.6
     tower_radius = TOWER_RADIUS
 
+    def water(self):
+        """Green, fairly turbid freshwater: between Jerlov coastal and turbid, green veiling light."""
+        from usim.render.water import WaterParams
+
+        return WaterParams.jerlov("turbid", attenuation=(0.75, 0.42, 0.80), backscatter=(0.14, 0.36, 0.20))
+
     def build_geometry(self, spec: mujoco.MjSpec) -> None:
         g.noise_texture(spec, "lake_mud", (0.20, 0.18, 0.12), (0.38, 0.34, 0.22), seed=61, base_cells=8)
-        g.noise_texture(spec, "lake_concrete", (0.50, 0.50, 0.47), (0.72, 0.71, 0.66), seed=62, base_cells=6)
+        g.noise_texture(spec, "lake_concrete", (0.70, 0.70, 0.66), (0.92, 0.91, 0.86), seed=62, base_cells=6)
         g.noise_texture(spec, "lake_bark", (0.22, 0.14, 0.08), (0.36, 0.25, 0.14), seed=63, stripes=10)
         g.builtin_texture(spec, "lake_grate", "checker", (0.08, 0.08, 0.08), (0.35, 0.35, 0.35), size=32)
         g.material(spec, "m_lake_mud", "lake_mud", texrepeat=(10, 10), texuniform=True)

@@ -46,18 +46,18 @@ class ModernWreckScene(ProceduralScene):
     water_kind = "coastal"
     water_jitter = 0.6
     current_speed = 0.2
-    floor_z = -16.0
+    floor_z = -12.0
     bounds = ((-22.0, 22.0), (-22.0, 22.0))
     sun_direction = (0.25, 0.1, -1.0)
-    sun_diffuse = 0.5
+    sun_diffuse = 0.75
     half_length, half_beam, height = 11.0, 2.6, 3.2
     list_angle = 0.14  # rad about the hull's long axis
 
     def build_geometry(self, spec: mujoco.MjSpec) -> None:
         half = 25.0
         g.noise_texture(spec, "modern_sand", (0.30, 0.32, 0.30), (0.50, 0.50, 0.44), seed=81, base_cells=8)
-        g.noise_texture(spec, "modern_rust", (0.30, 0.14, 0.06), (0.58, 0.32, 0.14), seed=82, base_cells=10)
-        g.noise_texture(spec, "modern_paint", (0.12, 0.16, 0.22), (0.35, 0.22, 0.15), seed=83, base_cells=7)
+        g.noise_texture(spec, "modern_rust", (0.45, 0.22, 0.10), (0.78, 0.45, 0.22), seed=82, base_cells=10)
+        g.noise_texture(spec, "modern_paint", (0.25, 0.30, 0.38), (0.55, 0.36, 0.25), seed=83, base_cells=7)
         g.material(spec, "m_modern_sand", "modern_sand", texrepeat=(12, 12), texuniform=True)
         g.material(spec, "m_modern_rust", "modern_rust", texrepeat=(4, 2), specular=0.2)
         g.material(spec, "m_modern_paint", "modern_paint", texrepeat=(6, 1))

@@ -1,0 +1,281 @@
+"""Shared machinery of the twenty USIM tasks: success-rule trackers, metrics, start placement.
+
+The success rules are small state machines fed one sample per control step, kept free of MuJoCo so they
+can be tested on constructed cases:
+
+* ``HoldTimer`` — grasping: the object is gripped *and* relocated (lifted or carried away from where it
+  lay) continuously for ``hold_s`` (3 s, the paper's rule); a drop resets the clock.
+* ``WaypointProgress`` — navigation: waypoints reached in order (each within its acceptance radius); the
+  episode succeeds when the last one is reached within the task's success radius.
+* ``TrackTimer`` — tracking: cumulative time with the target in view and within the safety distance;
+  losing it for ``lost_timeout_s`` in a row ends the episode as a failure.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+from usim.tasks.base import Task, TaskStatus
+
+if TYPE_CHECKING:
+    from usim.sim import Simulator
+
+EPS = 1e-9
+# The camera that must see the target at the start, by robot kind (the ego view / the left of the pair).
+START_CAMERA = {"arm": "ego", "stereo": "left"}
+# Contrast a target must keep at the start distance (5 %: clearly visible, not just detectable).
+START_CONTRAST = 0.05
+
+
+# ---------------------------------------------------------------------------------------------- rules
+@dataclass
+class HoldTimer:
+    """Continuous-hold clock: ``update(t, holding)`` → True once ``holding`` has lasted ``hold_s``."""
+
+    hold_s: float = 3.0
+    since: float | None = None
+    held_s: float = 0.0  # the current hold so far
+    longest_s: float = 0.0
+
+    def update(self, t: float, holding: bool) -> bool:
+        if not holding:
+            self.since = None
+            self.held_s = 0.0
+            return False
+        if self.since is None:
+            self.since = t
+        self.held_s = t - self.since
+        self.longest_s = max(self.longest_s, self.held_s)
+        return self.held_s >= self.hold_s - EPS
+
+
+def relocated(obj_pos, rest_pos, lift_m: float = 0.05, shift_m: float = 0.15) -> bool:
+    """Whether an object has left its resting place: lifted ``lift_m`` above it or moved ``shift_m`` across."""
+    d = np.asarray(obj_pos, float) - np.asarray(rest_pos, float)
+    return bool(d[2] >= lift_m or np.hypot(d[0], d[1]) >= shift_m)
+
+
+@dataclass
+class WaypointProgress:
+    """Ordered waypoints: the next one counts as reached inside ``accept_radius`` (the last one: inside
+    ``final_radius``); ``update(pos)`` → True once all are reached."""
+
+    waypoints: np.ndarray
+    accept_radius: float
+    final_radius: float
+    index: int = 0
+
+    def __post_init__(self) -> None:
+        self.waypoints = np.atleast_2d(np.asarray(self.waypoints, float))
+        if self.waypoints.shape[0] < 1 or self.waypoints.shape[1] != 3:
+            raise ValueError(f"waypoints must be (N >= 1, 3), got {self.waypoints.shape}")
+
+    @property
+    def done(self) -> bool:
+        return self.index >= len(self.waypoints)
+
+    @property
+    def current(self) -> np.ndarray:
+        """The waypoint being approached (the last one once all are reached)."""
+        return self.waypoints[min(self.index, len(self.waypoints) - 1)]
+
+    def radius(self, i: int) -> float:
+        return self.final_radius if i == len(self.waypoints) - 1 else self.accept_radius
+
+    def update(self, pos: np.ndarray) -> bool:
+        pos = np.asarray(pos, float)
+        while (
+            not self.done
+            and np.linalg.norm(pos - self.waypoints[self.index]) <= self.radius(self.index) + EPS
+        ):
+            self.index += 1
+        return self.done
+
+
+@dataclass
+class TrackTimer:
+    """Cumulative tracking time: adds the step's duration while the target is in view and within
+    ``safety_distance``; returns (success, failure) — failure after ``lost_timeout_s`` without it."""
+
+    required_s: float
+    safety_distance: float
+    lost_timeout_s: float
+    tracked_s: float = 0.0
+    last_t: float | None = None
+    last_ok_t: float | None = None
+    distances: list[float] = field(default_factory=list)
+
+    def update(self, t: float, in_view: bool, distance: float) -> tuple[bool, str | None]:
+        ok = bool(in_view) and distance <= self.safety_distance
+        if self.last_t is None:
+            self.last_t = t
+            self.last_ok_t = t  # the episode starts with the target found
+        dt = max(t - self.last_t, 0.0)
+        if ok:
+            self.tracked_s += dt
+            self.last_ok_t = t
+        self.last_t = t
+        self.distances.append(float(distance))
+        if self.tracked_s >= self.required_s - EPS:
+            return True, None
+        if t - self.last_ok_t > self.lost_timeout_s + EPS:
+            return False, f"target lost for more than {self.lost_timeout_s:.0f} s"
+        return False, None
+
+    @property
+    def mean_distance(self) -> float:
+        return float(np.mean(self.distances)) if self.distances else float("nan")
+
+
+# ---------------------------------------------------------------------------------------------- geometry
+def yaw_matrix(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def yaw_quat(yaw: float) -> np.ndarray:
+    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
+def heading_to(src: np.ndarray, dst: np.ndarray) -> float:
+    d = np.asarray(dst, float) - np.asarray(src, float)
+    return float(np.arctan2(d[1], d[0]))
+
+
+def polyline_length(points: np.ndarray) -> float:
+    points = np.atleast_2d(np.asarray(points, float))
+    if len(points) < 2:
+        return 0.0
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+
+
+# ---------------------------------------------------------------------------------------------- base
+class UsimTask(Task):
+    """What the twenty tasks share on top of ``Task``: metrics, a ``waypoints`` view, start placement.
+
+    Subclasses implement ``reset_episode`` (placement), ``target_world`` and ``judge`` (the rule, called by
+    ``evaluate`` after the metrics are updated). ``success`` latches: once met it stays met.
+    """
+
+    accept_radius_m: float = 1.0  # intermediate waypoints
+    start_tries: int = 60
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._success = False
+        self._stage = False
+        self._path = 0.0
+        self._last_pos: np.ndarray | None = None
+        self._shortest = 0.0
+        self._distances: list[float] = []
+        self.start_visible = True
+        self.start_pos = np.zeros(3)
+        self.start_yaw = 0.0
+
+    # -- episode --------------------------------------------------------------------------------------
+    def reset(self, sim: Simulator, rng: np.random.Generator) -> None:
+        self._success = False
+        self._stage = False
+        self._path = 0.0
+        self._distances = []
+        self.start_visible = True
+        mujoco.mj_forward(sim.model, sim.data)  # the scene moved static bodies: refresh their poses
+        self.reset_episode(sim, rng)
+        mujoco.mj_forward(sim.model, sim.data)
+        self._last_pos = sim.robot_pose()[0]
+        self.start_pos = self._last_pos.copy()
+        self._shortest = float(self.compute_shortest_path(sim))
+
+    def reset_episode(self, sim: Simulator, rng: np.random.Generator) -> None:  # pragma: no cover
+        raise NotImplementedError
+
+    def evaluate(self, sim: Simulator) -> TaskStatus:
+        pos = sim.robot_pose()[0]
+        if self._last_pos is not None:
+            self._path += float(np.linalg.norm(pos - self._last_pos))
+        self._last_pos = pos
+        status = self.judge(sim)
+        self._success = self._success or status.success
+        self._stage = self._stage or status.stage_success
+        self._distances.append(self.distance_to_target(sim))
+        failure = None if self._success else status.failure
+        return TaskStatus(success=self._success, stage_success=self._stage, failure=failure)
+
+    def judge(self, sim: Simulator) -> TaskStatus:  # pragma: no cover
+        raise NotImplementedError
+
+    # -- what experts and metrics read ----------------------------------------------------------------
+    def waypoints(self, sim: Simulator) -> np.ndarray:
+        """The goal points the episode visits in order, (N, 3) world frame (one point for goto tasks)."""
+        return np.atleast_2d(self.target_world(sim)[0])
+
+    def shortest_path_length(self, sim: Simulator) -> float:
+        """ℓ of SPL for this episode, fixed at reset (see ``compute_shortest_path``)."""
+        return self._shortest
+
+    def compute_shortest_path(self, sim: Simulator) -> float:
+        """Default: straight line from the start to the target minus the success radius."""
+        return max(0.0, self.distance_to_target(sim) - self.success_radius_m)
+
+    def metrics(self, sim: Simulator) -> dict[str, float]:
+        """Per-episode numbers for sim_eval: path travelled, ℓ, distance now, mean distance so far."""
+        return {
+            "path_length": self._path,
+            "shortest_path_length": self._shortest,
+            "distance_to_target": self.distance_to_target(sim),
+            "mean_distance_to_target": float(np.mean(self._distances)) if self._distances else float("nan"),
+            "start_visible": float(self.start_visible),
+        }
+
+    @property
+    def path_length(self) -> float:
+        return self._path
+
+    # -- start placement ------------------------------------------------------------------------------
+    @property
+    def start_camera(self) -> str:
+        return START_CAMERA[self.robot]
+
+    def visibility_m(self, sim: Simulator) -> float:
+        """How far a target stays clearly visible in this episode's water (inf without optics)."""
+        water = getattr(sim, "water", None)
+        if water is None or not hasattr(water, "visibility_m"):
+            return float("inf")
+        return float(water.visibility_m(START_CONTRAST))
+
+    def place_robot(
+        self, sim: Simulator, rng: np.random.Generator, sample, look_at, ignore_body=None
+    ) -> None:
+        """Put the robot at the first ``sample(rng) -> (pos, yaw)`` that is collision-free and sees
+        ``look_at(pos) -> point`` from the start camera; after ``start_tries`` misses, the last
+        collision-free candidate is kept and ``start_visible`` is False (reported in ``metrics``)."""
+        fallback = None
+        for _ in range(self.start_tries):
+            pos, yaw = sample(rng)
+            sim.set_robot_pose(pos, yaw)
+            if robot_in_collision(sim):
+                continue
+            fallback = (pos, yaw)
+            if sim.in_view(look_at(pos), self.start_camera, ignore_body=ignore_body):
+                self.start_pos, self.start_yaw = np.asarray(pos, float), float(yaw)
+                return
+        if fallback is None:
+            fallback = sample(rng)
+        self.start_visible = False
+        sim.set_robot_pose(*fallback)
+        self.start_pos, self.start_yaw = np.asarray(fallback[0], float), float(fallback[1])
+
+
+def robot_in_collision(sim: Simulator) -> bool:
+    """Whether any robot geom touches a non-robot geom right now (needs an up-to-date ``mj_forward``)."""
+    m, d = sim.model, sim.data
+    if d.ncon == 0:
+        return False
+    rov = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "rov")
+    geoms = d.contact.geom[: d.ncon]
+    robot = m.body_rootid[m.geom_bodyid[geoms]] == rov
+    return bool(np.any(robot[:, 0] != robot[:, 1]))

@@ -1,0 +1,327 @@
+"""The six navigation tasks (stereo robot): two goto tasks and four waypoint tasks.
+
+* ``GotoChargeStation`` — hold 0.8 m above the charging pad of the seabed dock.
+* ``GotoWaterTower`` — reach a point 1.5 m off the lake's intake tower, on the side the vehicle starts.
+* ``InspectPipe-Pool`` / ``InspectPipe-Sea`` — follow the pipe: waypoints every 2.5 / 3 m along a random
+  section of it (random direction), 1 / 1.5 m above the pipe.
+* ``ScanShip-Ancient`` / ``ScanShip-Modern`` — circle the wreck: six waypoints around the hull at a
+  2 / 3 m stand-off, visited in a random direction from a random one; the last is beside the first.
+
+Starts face the landmark (dock, tower, pipe, hull) within the episode's water visibility and are checked
+by ray casting to see it from the left camera. Success: every waypoint reached in order (intermediate
+ones within ``accept_radius_m``), the last within ``success_radius_m``. The CAP target is the next waypoint
+(orientation: the heading from the previous waypoint to it; goto tasks: facing the landmark).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, ClassVar
+
+import numpy as np
+
+from usim.tasks._common import UsimTask, WaypointProgress, heading_to, polyline_length, yaw_matrix
+from usim.tasks.base import TaskStatus, register_task
+from usim.tasks.grasping import out_of_area
+
+if TYPE_CHECKING:
+    from usim.sim import Simulator
+
+
+def _body_yaw(sim: Simulator, name: str) -> float:
+    R = sim.body_pose(name)[1]
+    return float(np.arctan2(R[1, 0], R[0, 0]))
+
+
+class WaypointTask(UsimTask):
+    """Navigation through ordered waypoints; subclasses fill ``plan`` (waypoints + start placement)."""
+
+    category = "navigation"
+    robot = "stereo"
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.progress = WaypointProgress(np.zeros((1, 3)), self.accept_radius_m, self.success_radius_m)
+        self.goal_yaw: float | None = None  # goto tasks: the heading to face at the goal
+
+    def set_waypoints(self, waypoints: np.ndarray) -> None:
+        self.progress = WaypointProgress(
+            np.asarray(waypoints, float), self.accept_radius_m, self.success_radius_m
+        )
+
+    def waypoints(self, sim: Simulator) -> np.ndarray:
+        return self.progress.waypoints.copy()
+
+    @property
+    def waypoint_index(self) -> int:
+        """Index of the waypoint being approached (== number of waypoints reached)."""
+        return self.progress.index
+
+    def target_world(self, sim: Simulator) -> tuple[np.ndarray, np.ndarray]:
+        i = min(self.progress.index, len(self.progress.waypoints) - 1)
+        p = self.progress.waypoints[i]
+        if self.goal_yaw is not None and i == len(self.progress.waypoints) - 1:
+            return p.copy(), yaw_matrix(self.goal_yaw)
+        prev = self.progress.waypoints[i - 1] if i > 0 else self.start_pos
+        return p.copy(), yaw_matrix(heading_to(prev, p))
+
+    def compute_shortest_path(self, sim: Simulator) -> float:
+        """Polyline start → waypoints, minus the final success radius (intermediate radii ignored)."""
+        path = np.vstack([self.start_pos[None, :], self.progress.waypoints])
+        return max(0.0, polyline_length(path) - self.success_radius_m)
+
+    def judge(self, sim: Simulator) -> TaskStatus:
+        done = self.progress.update(sim.robot_pose()[0])
+        return TaskStatus(success=done, stage_success=self.progress.index > 0, failure=out_of_area(sim))
+
+    def metrics(self, sim: Simulator) -> dict[str, float]:
+        out = super().metrics(sim)
+        out.update(
+            waypoints_reached=float(self.progress.index), waypoints_total=float(len(self.progress.waypoints))
+        )
+        return out
+
+    def start_range(self, sim: Simulator, lo: float, hi: float, margin: float = 0.0) -> tuple[float, float]:
+        """Start distance range [lo, hi] shrunk so the landmark (``margin`` m beyond the goal) stays within
+        70 % of the episode's visibility; never below lo + 1 m."""
+        return lo, max(lo + 1.0, min(hi, 0.7 * self.visibility_m(sim) - margin))
+
+
+# ------------------------------------------------------------------------------------------------ goto
+@register_task("GotoChargeStation")
+class GotoChargeStation(WaypointTask):
+    scene = "charging_station"
+    max_duration_s = 180.0
+    success_radius_m = 1.0
+    instructions = (
+        "Go to the charging station.",
+        "Navigate to the solar charging station and hover over the charging pad.",
+        "Head to the docking station on the seabed.",
+        "Move to the charging dock and stop above it.",
+        "Find the charging station and go there.",
+    )
+
+    def reset_episode(self, sim: Simulator, rng: np.random.Generator) -> None:
+        scene = sim.scene
+        goal = scene.dock_point(sim.model, sim.data)
+        self.goal_yaw = _body_yaw(sim, "dock")
+        self.set_waypoints(goal[None, :])
+        lo, hi = self.start_range(sim, 5.0, 10.0)
+        pad = sim.body_pose("dock")[0] + np.array([0.0, 0.0, 0.6])
+
+        def sample(rng):
+            d, b = rng.uniform(lo, hi), rng.uniform(-np.pi, np.pi)
+            z = min(goal[2] + rng.uniform(0.3, 2.0), scene.surface_z - 1.0)
+            pos = np.array([goal[0] + d * np.cos(b), goal[1] + d * np.sin(b), z])
+            return pos, heading_to(pos, pad) + rng.uniform(-0.35, 0.35)
+
+        self.place_robot(sim, rng, sample, lambda _p: pad, ignore_body="dock")
+
+
+@register_task("GotoWaterTower")
+class GotoWaterTower(WaypointTask):
+    scene = "lake"
+    max_duration_s = 180.0
+    success_radius_m = 1.5
+    standoff_m: ClassVar[float] = 1.5  # goal distance from the tower wall
+    instructions = (
+        "Go to the water tower.",
+        "Navigate to the water tower in the lake.",
+        "Swim over to the tower and stop in front of it.",
+        "Head for the water intake tower.",
+        "Approach the water tower.",
+    )
+
+    def reset_episode(self, sim: Simulator, rng: np.random.Generator) -> None:
+        scene = sim.scene
+        axis = scene.tower_axis(sim.model, sim.data)
+        ring = scene.tower_radius + self.standoff_m
+        # Keep the tower wall (standoff beyond the goal) within visibility.
+        lo, hi = self.start_range(sim, 2.5, 10.0, margin=self.standoff_m)
+        z_lo, z_hi = scene.floor_z + 1.5, scene.surface_z - 1.5
+
+        def sample(rng):
+            d, b = rng.uniform(lo, hi), rng.uniform(-np.pi, np.pi)
+            r = ring + d
+            pos = np.array([axis[0] + r * np.cos(b), axis[1] + r * np.sin(b), rng.uniform(z_lo, z_hi)])
+            return pos, heading_to(pos, axis) + rng.uniform(-0.35, 0.35)
+
+        def wall(pos):
+            u = (pos - axis)[:2] / np.linalg.norm((pos - axis)[:2])
+            return np.array(
+                [axis[0] + u[0] * scene.tower_radius, axis[1] + u[1] * scene.tower_radius, pos[2]]
+            )
+
+        self.place_robot(sim, rng, sample, wall, ignore_body="water_tower")
+        u = (self.start_pos - axis)[:2] / np.linalg.norm((self.start_pos - axis)[:2])
+        goal = np.array([axis[0] + u[0] * ring, axis[1] + u[1] * ring, rng.uniform(z_lo, z_hi)])
+        self.goal_yaw = heading_to(goal, axis)
+        self.set_waypoints(goal[None, :])
+
+
+# ------------------------------------------------------------------------------------------------ pipes
+class InspectPipe(WaypointTask):
+    """Follow a random section of the scene's pipe at ``inspect_height`` above its axis."""
+
+    max_duration_s = 300.0
+    spacing_m: ClassVar[float] = 3.0
+    n_waypoints: ClassVar[int] = 6
+    inspect_height: ClassVar[float] = 1.5
+    pipe_body: ClassVar[str] = ""
+    instructions = (
+        "Inspect the pipe.",
+        "Follow the pipeline and inspect it from above.",
+        "Fly along the pipe to check it.",
+        "Survey the pipe by moving along it.",
+        "Track the pipe from one end of the section to the other.",
+    )
+
+    def reset_episode(self, sim: Simulator, rng: np.random.Generator) -> None:
+        from usim.scenes._geometry import resample_polyline
+
+        scene = sim.scene
+        route = resample_polyline(scene.pipe_route(sim.model, sim.data), self.spacing_m)
+        n = min(self.n_waypoints, len(route))
+        (x0, x1), (y0, y1) = scene.bounds
+        for _ in range(20):
+            i0 = int(rng.integers(0, len(route) - n + 1))
+            section = route[i0 : i0 + n]
+            if rng.random() < 0.5:
+                section = section[::-1]
+            back = section[0] - section[1]
+            back[2] = 0.0
+            back /= np.linalg.norm(back)
+            first = section[0] + np.array([0.0, 0.0, self.inspect_height])
+            probe = first + back * 2.0
+            if x0 <= probe[0] <= x1 and y0 <= probe[1] <= y1:
+                break
+        wps = section + np.array([0.0, 0.0, self.inspect_height])
+        self.set_waypoints(wps)
+        side = np.array([-back[1], back[0], 0.0])
+        pipe_point = section[0]
+
+        def sample(rng):
+            for _ in range(30):
+                pos = first + back * rng.uniform(1.5, 3.5) + side * rng.uniform(-1.0, 1.0)
+                pos[2] += rng.uniform(-0.3, 0.5)
+                pos[2] = min(pos[2], scene.surface_z - 0.8)
+                if x0 <= pos[0] <= x1 and y0 <= pos[1] <= y1:
+                    break
+            return pos, heading_to(pos, first) + rng.uniform(-0.3, 0.3)
+
+        self.place_robot(sim, rng, sample, lambda _p: pipe_point, ignore_body=self.pipe_body)
+
+
+@register_task("InspectPipe-Pool")
+class InspectPipePool(InspectPipe):
+    scene = "pool"
+    max_duration_s = 240.0
+    success_radius_m = 1.0
+    accept_radius_m = 1.0
+    spacing_m = 2.5
+    n_waypoints = 5
+    inspect_height = 1.0
+    pipe_body = "pool_pipe"
+
+
+@register_task("InspectPipe-Sea")
+class InspectPipeSea(InspectPipe):
+    scene = "pipeline"
+    max_duration_s = 300.0
+    success_radius_m = 1.5
+    accept_radius_m = 1.5
+    spacing_m = 3.0
+    n_waypoints = 6
+    inspect_height = 1.5
+    pipe_body = "pipeline"
+
+
+# ------------------------------------------------------------------------------------------------ wrecks
+def hull_loop(
+    center: np.ndarray, yaw: float, half_length: float, half_beam: float, standoff: float, z: float
+) -> np.ndarray:
+    """Six points around a hull footprint at ``standoff`` (bow, two per side, stern), counter-clockwise."""
+    L, B, s = half_length, half_beam, standoff
+    local = np.array(
+        [
+            (L + s, 0.0),
+            (0.45 * L, B + s),
+            (-0.45 * L, B + s),
+            (-(L + s), 0.0),
+            (-0.45 * L, -(B + s)),
+            (0.45 * L, -(B + s)),
+        ]
+    )
+    c, si = np.cos(yaw), np.sin(yaw)
+    xy = local @ np.array([[c, si], [-si, c]]) + center[:2]
+    return np.column_stack([xy, np.full(len(xy), z)])
+
+
+class ScanShip(WaypointTask):
+    """Circle the wreck through the six hull-loop waypoints, starting from a random one."""
+
+    standoff_m: ClassVar[float] = 3.0
+    wreck_body: ClassVar[str] = ""
+    instructions = (
+        "Scan the ship.",
+        "Circle around the shipwreck to survey its hull.",
+        "Fly around the wreck and inspect it from every side.",
+        "Survey the sunken ship by going around it.",
+        "Make a loop around the shipwreck.",
+    )
+
+    def reset_episode(self, sim: Simulator, rng: np.random.Generator) -> None:
+        scene = sim.scene
+        hull = scene.hull_frame(sim.model, sim.data)
+        z = float(hull.center[2] + 0.5 * hull.height + 1.0)
+        loop = hull_loop(hull.center, hull.yaw, hull.half_length, hull.half_beam, self.standoff_m, z)
+        k = int(rng.integers(len(loop)))
+        order = np.roll(loop, -k, axis=0)
+        if rng.random() < 0.5:
+            order = np.vstack([order[:1], order[1:][::-1]])
+        self.set_waypoints(order)
+        first = order[0]
+        out = first[:2] - hull.center[:2]
+        out = np.array([*out / np.linalg.norm(out), 0.0])
+        look = np.array([hull.center[0], hull.center[1], hull.center[2] + 0.5 * hull.height])
+
+        def sample(rng):
+            pos = (
+                first
+                + out * rng.uniform(1.5, 3.5)
+                + np.array([-out[1], out[0], 0.0]) * rng.uniform(-1.5, 1.5)
+            )
+            pos[2] += rng.uniform(-0.5, 0.8)
+            return pos, heading_to(pos, look) + rng.uniform(-0.3, 0.3)
+
+        self.place_robot(sim, rng, sample, lambda _p: look, ignore_body=self.wreck_body)
+
+
+@register_task("ScanShip-Ancient")
+class ScanShipAncient(ScanShip):
+    scene = "ancient_wreck"
+    max_duration_s = 300.0
+    success_radius_m = 1.5
+    accept_radius_m = 1.5
+    standoff_m = 2.0
+    wreck_body = "ancient_wreck"
+
+
+@register_task("ScanShip-Modern")
+class ScanShipModern(ScanShip):
+    scene = "modern_wreck"
+    max_duration_s = 450.0
+    success_radius_m = 1.5
+    accept_radius_m = 1.5
+    standoff_m = 2.5
+    wreck_body = "modern_wreck"
+
+
+__all__ = [
+    "GotoChargeStation",
+    "GotoWaterTower",
+    "InspectPipePool",
+    "InspectPipeSea",
+    "ScanShipAncient",
+    "ScanShipModern",
+    "hull_loop",
+]

@@ -1,0 +1,117 @@
+"""TransferRed-Shallow: pick up the red cylinder on the seabed and bring it to the yellow basket.
+
+The basket (a static open box) sits 2.5–5 m from the object on the seabed, both drawn per episode; one to
+three distractor objects lie near the red one. Stage success (SSR): the object gripped and lifted (the
+grasping rule's "holding" state) at least once. Success: the object within ``success_radius_m`` of the
+basket's centre point. CAP target: the object while it is not held, the basket point while it is.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, ClassVar
+
+import mujoco
+import numpy as np
+
+from usim.tasks._common import polyline_length
+from usim.tasks.base import TaskStatus, register_task
+from usim.tasks.grasping import GraspTask, out_of_area
+
+if TYPE_CHECKING:
+    from usim.sim import Simulator
+
+BASKET_BODY = "transfer_basket"
+BASKET_HALF = 0.3  # inner half width (m)
+BASKET_WALL = 0.2  # wall height (m)
+
+
+def add_basket(spec: mujoco.MjSpec) -> None:
+    """A bright open box (floor + four walls) that marks the transport goal."""
+    body = spec.worldbody.add_body(name=BASKET_BODY, pos=[0.0, 0.0, -60.0])
+    rgba = [1.0, 0.85, 0.0, 1.0]
+    box = mujoco.mjtGeom.mjGEOM_BOX
+    h, w, t = BASKET_HALF, BASKET_WALL, 0.02
+    body.add_geom(type=box, size=[h + t, h + t, t], pos=[0, 0, t], rgba=rgba)
+    for sx, sy, half in (
+        (1, 0, (t, h + t, w / 2)),
+        (-1, 0, (t, h + t, w / 2)),
+        (0, 1, (h, t, w / 2)),
+        (0, -1, (h, t, w / 2)),
+    ):
+        body.add_geom(type=box, size=list(half), pos=[sx * (h + t), sy * (h + t), w / 2], rgba=rgba)
+
+
+@register_task("TransferRed-Shallow")
+class TransferRedShallow(GraspTask):
+    category = "transport"
+    scene = "seabed"
+    object_name = "red"
+    max_duration_s = 360.0
+    success_radius_m = 0.5
+    basket_distance: ClassVar[tuple[float, float]] = (2.5, 5.0)
+    instructions = (
+        "Transfer the red cylinder to the yellow basket.",
+        "Pick up the red cylinder and put it in the yellow basket.",
+        "Carry the red object over to the basket.",
+        "Bring the red cylinder to the yellow box on the seabed.",
+        "Move the red cylinder into the basket.",
+    )
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.goal = np.zeros(3)
+
+    def build(self, spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
+        super().build(spec, rng)
+        add_basket(spec)
+
+    def reset_episode(self, sim: Simulator, rng: np.random.Generator) -> None:
+        super().reset_episode(sim, rng)  # objects and the robot, facing the red cylinder
+        scene = sim.scene
+        (x0, x1), (y0, y1) = scene.bounds
+        objects = [sim.body_pose(f"obj_{n}")[0] for n in self.distractors]
+        for _ in range(100):
+            d, b = rng.uniform(*self.basket_distance), rng.uniform(-np.pi, np.pi)
+            x, y = self.rest_pos[0] + d * np.cos(b), self.rest_pos[1] + d * np.sin(b)
+            far = all(np.hypot(x - p[0], y - p[1]) > BASKET_HALF + 0.3 for p in objects)
+            if (
+                far
+                and np.hypot(x - self.start_pos[0], y - self.start_pos[1]) > 1.0
+                and x0 < x < x1
+                and y0 < y < y1
+            ):
+                break
+        bid = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, BASKET_BODY)
+        floor = scene.floor_height(x, y)
+        sim.model.body_pos[bid] = [x, y, floor]
+        sim.model.body_quat[bid] = [np.cos(b / 2), 0.0, 0.0, np.sin(b / 2)]
+        mujoco.mj_forward(sim.model, sim.data)
+        self.goal = np.array([x, y, floor + 0.15])
+
+    def carrying(self, sim: Simulator) -> bool:
+        return self.holding(sim)
+
+    def target_world(self, sim: Simulator) -> tuple[np.ndarray, np.ndarray]:
+        if self.carrying(sim):
+            return self.goal.copy(), sim.body_pose(BASKET_BODY)[1]
+        return sim.body_pose(self.object_body)
+
+    def waypoints(self, sim: Simulator) -> np.ndarray:
+        """[object rest position, basket goal point]."""
+        return np.vstack([self.rest_pos, self.goal])
+
+    def compute_shortest_path(self, sim: Simulator) -> float:
+        """Start → object → basket goal (minus the success radius)."""
+        path = np.vstack([self.start_pos, self.rest_pos, self.goal])
+        return max(0.0, polyline_length(path) - self.success_radius_m)
+
+    def judge(self, sim: Simulator) -> TaskStatus:
+        holding = self.holding(sim)
+        obj = sim.body_pose(self.object_body)[0]
+        success = float(np.linalg.norm(obj - self.goal)) <= self.success_radius_m
+        return TaskStatus(success=success, stage_success=holding, failure=out_of_area(sim))
+
+    def metrics(self, sim: Simulator) -> dict[str, float]:
+        out = super().metrics(sim)
+        out["object_to_goal"] = float(np.linalg.norm(sim.body_pose(self.object_body)[0] - self.goal))
+        return out
