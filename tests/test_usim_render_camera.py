@@ -137,9 +137,10 @@ def test_unknown_camera_lists_cameras(world, renderer):
 
 
 def test_close_and_context_manager(world):
-    samples = world[0].vis.quality.offsamples
-    with CameraRenderer(world[0], width=32, height=32, multisample=0) as r:
-        assert world[0].vis.quality.offsamples == samples  # the model's setting is left as it was
+    q = world[0].vis.quality
+    before = (q.offsamples, q.numslices, q.numstacks)
+    with CameraRenderer(world[0], width=32, height=32, multisample=0, max_geom_slices=8) as r:
+        assert (q.offsamples, q.numslices, q.numstacks) == before  # the model's settings are left alone
         assert r.render(world[1], ["down"], None, None)["down"].shape == (32, 32, 3)
     assert r.closed
     with pytest.raises(RuntimeError, match="closed"):

@@ -92,9 +92,10 @@ def in_view(
 class CameraRenderer:
     """Renders named cameras of one model to uint8 images with underwater optics (one GL context).
 
-    Shadows, reflections, the skybox and multisampling are off by default: each costs frame rate on the
-    CPU rasteriser and the water hides what they add. `multisample=None` keeps the model's offsamples
-    (MuJoCo's default 4, anti-aliased, slower); pass 4 for videos meant for people.
+    Shadows, reflections, the skybox and multisampling are off by default and round geoms get at most 16
+    facets: each costs frame rate on the CPU rasteriser and the water hides what they add.
+    `multisample=None` / `max_geom_slices=None` keep the model's settings (MuJoCo's default 4 samples and
+    28 slices: smoother, slower); pass multisample=4 for videos meant for people.
     """
 
     def __init__(
@@ -107,6 +108,7 @@ class CameraRenderer:
         skybox: bool = False,
         max_geom: int = 10000,
         multisample: int | None = 0,
+        max_geom_slices: int | None = 16,
     ) -> None:
         if width <= 0 or height <= 0:
             raise ValueError(f"image size must be positive, got {width}x{height}")
@@ -121,15 +123,21 @@ class CameraRenderer:
         self._ctx = None
         self._gl = mujoco.GLContext(self.width, self.height)
         self._gl.make_current()
-        # MSAA samples of the offscreen buffer, read once when the context is made: 0 renders ~1.8x faster
-        # on llvmpipe (measured on a scene); the model's own value is restored right after
-        saved_samples = int(model.vis.quality.offsamples)
+        # Read once when the context is made, so set here and restored right after (the model is not
+        # changed): MSAA samples of the offscreen buffer (0 renders ~3x faster on llvmpipe in a scene with
+        # a heightfield and 100 geoms) and the facets of built-in spheres/cylinders/capsules (16 instead
+        # of 28 slices: ~1.7x faster in the same scene, invisible at 128-224 px under water).
+        q = model.vis.quality
+        saved = (int(q.offsamples), int(q.numslices), int(q.numstacks))
         if multisample is not None:
-            model.vis.quality.offsamples = int(multisample)
+            q.offsamples = int(multisample)
+        if max_geom_slices is not None and q.numslices > max_geom_slices:
+            q.numstacks = max(4, round(q.numstacks * max_geom_slices / q.numslices))
+            q.numslices = int(max_geom_slices)
         try:
             self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
         finally:
-            model.vis.quality.offsamples = saved_samples
+            q.offsamples, q.numslices, q.numstacks = saved
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
         self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR  # reverse-Z, as mujoco.Renderer
         self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
