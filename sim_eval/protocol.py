@@ -20,6 +20,23 @@ CATEGORIES = ("navigation", "grasping", "transport", "tracking")
 TWENTY_TRIAL_TASKS = frozenset(
     {"InspectPipe-Pool", "InspectPipe-Sea", "ScanShip-Ancient", "ScanShip-Modern", "FollowBoat"}
 )
+# The paper's twenty tasks. ``tasks=all`` means these; tasks registered beyond them (e.g. a test basin)
+# run only when named, or with ``tasks=registered``.
+PAPER_TASKS = (
+    *(
+        f"Pick{o}-{s}"
+        for o in ("Blue", "BlueX", "Pipe0", "Pipe1", "Red", "RedX")
+        for s in ("Factory", "Shallow")
+    ),
+    "GotoChargeStation",
+    "GotoWaterTower",
+    "InspectPipe-Pool",
+    "InspectPipe-Sea",
+    "ScanShip-Ancient",
+    "ScanShip-Modern",
+    "TransferRed-Shallow",
+    "FollowBoat",
+)
 PAPER_TRIALS_DEFAULT = 40
 PAPER_TRIALS_SHORT = 20
 
@@ -28,6 +45,7 @@ PAPER_TRIALS_SHORT = 20
 class TaskSpec:
     task_id: str
     category: str
+    in_protocol: bool = True  # part of tasks=all (False: a registered extra, run only when named)
 
 
 @dataclass(frozen=True)
@@ -59,7 +77,10 @@ def usim_catalogue() -> list[TaskSpec]:
     """The tasks registered in ``usim.tasks`` (id and category)."""
     import usim.tasks as tasks_mod
 
-    return [TaskSpec(tid, tasks_mod.get_task(tid).category) for tid in tasks_mod.list_tasks()]
+    return [
+        TaskSpec(tid, tasks_mod.get_task(tid).category, in_protocol=tid in PAPER_TASKS)
+        for tid in tasks_mod.list_tasks()
+    ]
 
 
 def paper_trials(task_id: str) -> int:
@@ -67,13 +88,20 @@ def paper_trials(task_id: str) -> int:
 
 
 def select_tasks(spec: str, catalogue: Sequence[TaskSpec]) -> list[TaskSpec]:
-    """``all`` | a category | comma-separated ids -> task specs, in catalogue order."""
+    """``all`` | ``registered`` | a category | comma-separated ids -> task specs, in catalogue order.
+
+    ``all`` is the protocol's tasks (usim: the paper's twenty); a category is ``all`` restricted to it;
+    ``registered`` adds the catalogue's extras (tasks outside the protocol, e.g. a test basin).
+    """
     by_id = {t.task_id: t for t in catalogue}
+    paper = [t for t in catalogue if t.in_protocol]
     spec = spec.strip()
-    if spec == "all":
+    if spec == "registered":
         return list(catalogue)
+    if spec == "all":
+        return paper
     if spec in CATEGORIES:
-        chosen = [t for t in catalogue if t.category == spec]
+        chosen = [t for t in paper if t.category == spec]
         if not chosen:
             raise ConfigError(f"no registered task in category {spec!r}")
         return chosen
@@ -81,8 +109,8 @@ def select_tasks(spec: str, catalogue: Sequence[TaskSpec]) -> list[TaskSpec]:
     unknown = [i for i in ids if i not in by_id]
     if unknown or not ids:
         raise ConfigError(
-            f"unknown task(s) {', '.join(unknown) or spec!r}; valid: all, {', '.join(CATEGORIES)}, "
-            f"or ids: {', '.join(by_id)}"
+            f"unknown task(s) {', '.join(unknown) or spec!r}; valid: all, registered, "
+            f"{', '.join(CATEGORIES)}, or ids: {', '.join(by_id)}"
         )
     return [by_id[i] for i in dict.fromkeys(ids)]
 

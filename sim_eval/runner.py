@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
+import os
 import socket
 import sys
 import time
@@ -98,6 +99,7 @@ _WORKER: TrialWorker | None = None
 
 def _init_worker(cfg_dict: dict[str, Any], out: str) -> None:
     global _WORKER
+    os.environ.setdefault("MUJOCO_GL", "egl")
     _WORKER = TrialWorker(EvalConfig(**cfg_dict), Path(out))
 
 

@@ -5,7 +5,7 @@ import json
 import pytest
 
 from sim_eval.config import ConfigError, EvalConfig, parse_overrides
-from sim_eval.protocol import TaskSpec, build_jobs, paper_trials, select_tasks
+from sim_eval.protocol import PAPER_TASKS, TaskSpec, build_jobs, paper_trials, select_tasks
 from sim_eval.results import dump_json, read_trials
 from sim_eval.runner import run_eval
 from sim_eval.testing import toy_catalogue
@@ -22,18 +22,17 @@ def _quiet(_msg):
 
 
 def test_paper_protocol_is_700_trials():
-    ids = [
-        f"Pick{c}-{s}"
-        for c in ("Blue", "BlueX", "Pipe0", "Pipe1", "Red", "RedX")
-        for s in ("Factory", "Shallow")
-    ]
-    ids += ["GotoCharge-Solar", "GotoTower-Lake", "InspectPipe-Pool", "InspectPipe-Sea"]
-    ids += ["ScanShip-Ancient", "ScanShip-Modern", "TransferRed-Shallow", "FollowBoat"]
-    jobs = build_jobs([TaskSpec(i, "navigation") for i in ids], "paper")
+    ids = list(PAPER_TASKS)
+    extra = TaskSpec("GotoPoint-TestBasin", "navigation", in_protocol=False)
+    catalogue = [TaskSpec(i, "navigation") for i in ids] + [extra]
+    assert [t.task_id for t in select_tasks("all", catalogue)] == ids  # extras only when named
+    assert len(select_tasks("registered", catalogue)) == 21
+    assert select_tasks("GotoPoint-TestBasin", catalogue) == [extra]
+    jobs = build_jobs(select_tasks("all", catalogue), "paper")
     assert len(ids) == 20 and len(jobs) == 700
     assert paper_trials("FollowBoat") == 20 and paper_trials("PickBlue-Factory") == 40
     # seeds are fixed per (task, trial) and differ across tasks and trials
-    again = build_jobs([TaskSpec(i, "navigation") for i in ids], "paper")
+    again = build_jobs(select_tasks("all", catalogue), "paper")
     assert [j.seed for j in jobs] == [j.seed for j in again]
     assert len({j.seed for j in jobs}) == 700
 
