@@ -1,6 +1,7 @@
 """Camera + underwater optics throughput: two cameras, scenes of ~20 and ~200 geoms, 128^2 and 224^2.
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_render.py [--repeats 5] [--frames 20]
+        [--tasks ScanShip-Ancient PickBlue-Factory] [--settings fast mujoco shadows]
 
 Columns are env steps per second with TWO cameras (each rendered once per step) and ms per step, median
 over repeats: `raw` = updateScene + mjr_render + RGB readback; `+depth` = RGB and depth from the same
@@ -72,14 +73,35 @@ def _median_rates(fns: dict, frames: int, repeats: int) -> dict[str, float]:
     return {k: statistics.median(v) for k, v in rates.items()}
 
 
-def bench(n_geoms: int, size: int, frames: int, repeats: int, shadows: bool = False) -> dict[str, float]:
+def synthetic_world(n_geoms: int):
     model = mujoco.MjModel.from_xml_string(scene_xml(n_geoms))
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    cams = ["ego", "wrist"]
+    return model, data, ["ego", "wrist"], None
+
+
+def task_world(task_id: str):
+    """The real world of a usim task after reset(seed=0): its robot cameras and its drawn water."""
+    import usim
+
+    env = usim.make(task_id)
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    return sim.model, sim.data, list(sim.cameras), env
+
+
+SETTINGS = {  # CameraRenderer options per row label
+    "fast": dict(),  # the defaults: no shadows/reflections/skybox/MSAA, <= 16 facets
+    "mujoco": dict(multisample=None, max_geom_slices=None),  # the model's own MSAA and facets
+    "shadows": dict(shadows=True, reflections=True, multisample=None, max_geom_slices=None),
+}
+
+
+def bench(world, size: int, frames: int, repeats: int, setting: str = "fast") -> dict[str, float]:
+    model, data, cams, owner = world
     water = WaterParams.jerlov("coastal", light_on=True, marine_snow=1.0, noise_std=0.01)
     rng = np.random.default_rng(0)
-    with CameraRenderer(model, size, size, shadows=shadows, reflections=shadows) as r:
+    with CameraRenderer(model, size, size, **SETTINGS[setting]) as r:
 
         def raw():
             for cam in cams:
@@ -92,8 +114,8 @@ def bench(n_geoms: int, size: int, frames: int, repeats: int, shadows: bool = Fa
         def with_optics():
             r.render(data, cams, water, rng)
 
-        rgb, depth = r.render_raw(data, "ego")
-        ray, cos_axis = pixel_rays(size, size, float(model.cam_fovy[0]))
+        rgb, depth = r.render_raw(data, cams[0])
+        ray, cos_axis = pixel_rays(size, size, float(model.camera(cams[0]).fovy[0]))
         geometry = dict(ray_factor=ray, cos_off_axis=cos_axis, sky_mask=depth >= 0.999 * r.clip_planes()[1])
 
         def optics_only():
@@ -108,9 +130,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--frames", type=int, default=20)
-    ap.add_argument("--geoms", type=int, nargs="+", default=[20, 200])
+    ap.add_argument("--geoms", type=int, nargs="*", default=[20, 200])
+    ap.add_argument("--tasks", nargs="*", default=[], help="also measure these usim task worlds")
     ap.add_argument("--sizes", type=int, nargs="+", default=[128, 224])
-    ap.add_argument("--shadows", action="store_true", help="also measure with shadows + reflections on")
+    ap.add_argument("--settings", nargs="+", default=["fast"], choices=list(SETTINGS))
     args = ap.parse_args()
     print(
         f"mujoco {mujoco.__version__}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, two cameras per step, "
@@ -118,14 +141,22 @@ def main() -> None:
     )
     print(f"median of {args.repeats} repeats x {args.frames} steps; steps/s (ms per step)")
     cols = ["raw", "+depth", "+optics", "optics"]
-    print(f"| {'geoms':>5} | {'size':>4} | {'shadows':>7} | " + " | ".join(f"{c:>15}" for c in cols) + " |")
-    print("|" + "---|" * (3 + len(cols)))
-    for shadows in [False, True] if args.shadows else [False]:
-        for n in args.geoms:
+    head = f"| {'world':>18} | {'geoms':>5} | {'size':>4} | {'setting':>7} | "
+    print(head + " | ".join(f"{c:>15}" for c in cols) + " |")
+    print("|" + "---|" * (4 + len(cols)))
+    worlds = [(f"synthetic-{n}", lambda n=n: synthetic_world(n)) for n in args.geoms]
+    worlds += [(t, lambda t=t: task_world(t)) for t in args.tasks]
+    for label, make_world in worlds:
+        world = make_world()
+        for setting in args.settings:
             for size in args.sizes:
-                res = bench(n, size, args.frames, args.repeats, shadows)
+                res = bench(world, size, args.frames, args.repeats, setting)
                 cells = " | ".join(f"{res[c]:7.1f} ({1e3 / res[c]:5.2f})" for c in cols)
-                print(f"| {n:>5} | {size:>4} | {str(shadows):>7} | {cells} |", flush=True)
+                print(
+                    f"| {label:>18} | {world[0].ngeom:>5} | {size:>4} | {setting:>7} | {cells} |", flush=True
+                )
+        if world[3] is not None:
+            world[3].close()
     print(f"load average at end {os.getloadavg()[0]:.2f}")
 
 
