@@ -131,7 +131,8 @@ def test_task_registry_errors():
                 return TaskStatus()
 
 
-def test_blow_up_ends_the_episode_with_a_reason():
+def test_blow_up_ends_the_episode_with_a_reason(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning to MUJOCO_LOG.TXT in the working directory
     e = usim.make("GotoPoint-TestBasin", cameras=False)
     e.reset(seed=0)
     e.sim.data.qvel[:6] = 1e6

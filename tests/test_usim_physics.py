@@ -1,6 +1,7 @@
 """Physics checks of the vehicle (no cameras): surge speed, rest drift, self-righting, yaw, surface,
 current, determinism and blow-up handling. Each prints its figure."""
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -110,7 +111,8 @@ def test_same_seed_same_trajectory():
     assert np.array_equal(states[0][0], states[1][0]) and np.array_equal(states[0][1], states[1][1])
 
 
-def test_blow_up_is_detected_and_state_stays_finite():
+def test_blow_up_is_detected_and_state_stays_finite(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning to MUJOCO_LOG.TXT in the working directory
     sim = _sim("stereo")
     a = _action(sim)
     sim.step(a)
@@ -124,3 +126,31 @@ def test_blow_up_is_detected_and_state_stays_finite():
     sim.reset(0)
     sim.step(a)
     assert sim.failure is None
+
+
+def test_hydrodynamic_wrench_matches_the_fossen_formula():
+    """The scalar fast path equals a plain numpy transcription of Fossen's terms, for random states."""
+    sim = _sim("stereo", current=CurrentParams(mean=(0.2, -0.1, 0.05)))
+    sim.reset(0)
+    hy = sim.hydro
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        sim.set_robot_pose([0, 0, -3 + rng.uniform(-0.3, 0.3)], *rng.uniform(-0.5, 0.5, 3))
+        sim.data.qvel[:6] = rng.normal(0, 0.5, 6)
+        mujoco.mj_forward(sim.model, sim.data)
+        cur = np.array([0.2, -0.1, 0.05])
+        hy.apply(sim.data, cur.tolist())
+        R = sim.data.xmat[hy.bid].reshape(3, 3)
+        v = R.T @ (sim.data.qvel[:3] - cur)
+        w = sim.data.qvel[3:6]
+        nu = np.concatenate([v, w])
+        a, b = hy.ma[:3] * v, hy.ma[3:] * w
+        tau = -(hy.dl + hy.dq * np.abs(nu)) * nu
+        tau[:3] += np.cross(a, w)
+        tau[3:] += hy.munk * np.cross(a, v) + np.cross(b, w)
+        f = hy.submerged_fraction(sim.data)
+        fb = np.array([0, 0, hy.buoyancy_n * f])
+        want = np.concatenate([R @ tau[:3] * f + fb, R @ tau[3:] * f + np.cross(R @ hy.cob, fb)])
+        assert np.allclose(sim.data.xfrc_applied[hy.bid], want, atol=1e-9)
+        arm = (R * R) @ hy.ma[:3] * f
+        assert np.allclose(sim.model.dof_armature[:3], hy.base_armature[:3] + arm)

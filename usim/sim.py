@@ -251,20 +251,24 @@ class Simulator:
         if arm:
             self.joint_target[:] = self.action_to_joint_targets(a[ACTION_FIELDS["joint_pos"]])
         dt = m.opt.timestep
-        max_step = self.joint_speed * dt
-        cur = self.current.velocity()
+        cur = self.current.velocity().tolist()
         every = self.config.hydro_every
         hydro, sensors = self.hydro, self.sensors
+        if arm:  # rate-limited set-points: precompute the per-substep ramp toward the targets (numpy, once)
+            reach = self.joint_speed * dt * np.arange(1, self.n_substeps + 1)[:, None]
+            ramp = self.joint_setpoint + np.clip(self.joint_target - self.joint_setpoint, -reach, reach)
+            ramp_ctrl = ramp[:, ids.joint_ctrl_src]
+            ctrl_idx = ids.joint_ctrl
         try:
             for k in range(self.n_substeps):
                 if arm:
-                    sp = self.joint_setpoint
-                    np.clip(self.joint_target, sp - max_step, sp + max_step, out=sp)
-                    d.ctrl[ids.joint_ctrl] = sp[ids.joint_ctrl_src]
+                    d.ctrl[ctrl_idx] = ramp_ctrl[k]
                 if k % every == 0:
                     hydro.apply(d, cur)
                 mujoco.mj_step(m, d)
                 sensors.update(d)
+            if arm:
+                self.joint_setpoint[:] = ramp[-1]
             self._check_blowup()
         except PhysicsBlowUp as e:
             self.failure = f"physics blow-up: {e}"

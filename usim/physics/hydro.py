@@ -94,6 +94,13 @@ class Hydrodynamics:
         self.base_armature = model.dof_armature[self.dof : self.dof + 6].copy()
         self.submerged = 1.0
         self.last_wrench_body = np.zeros(6)
+        self._cache_lists()
+
+    def _cache_lists(self) -> None:
+        self.cob_list = [float(x) for x in self.cob]
+        self.dl_list, self.dq_list = self.dl.tolist(), self.dq.tolist()
+        self.ma_list = self.ma.tolist()
+        self.base_armature_list = self.base_armature.tolist()
 
     def trim(self, data: mujoco.MjData) -> np.ndarray:
         """Move the CoB horizontally over the whole robot's CoG (arm or stereo housing included), as the real
@@ -102,38 +109,73 @@ class Hydrodynamics:
         R = data.xmat[self.bid].reshape(3, 3)
         com_body = R.T @ (data.subtree_com[self.bid] - data.xpos[self.bid])
         self.cob = np.array([com_body[0], com_body[1], self.params.hull.cob[2]])
+        self._cache_lists()
         return self.cob
 
     def submerged_fraction(self, data: mujoco.MjData) -> float:
-        R = data.xmat[self.bid].reshape(3, 3)
-        z_cob = data.xpos[self.bid, 2] + R[2] @ self.cob
+        R = data.xmat[self.bid]
+        c = self.cob
+        z_cob = data.xpos[self.bid, 2] + R[6] * c[0] + R[7] * c[1] + R[8] * c[2]
         bottom = z_cob - self.height / 2
         return float(min(max((SURFACE_Z - bottom) / self.height, 0.0), 1.0))
 
-    def apply(self, data: mujoco.MjData, current_world: np.ndarray) -> None:
+    def apply(self, data: mujoco.MjData, current_world) -> None:
         """Write this step's wrench into ``data.xfrc_applied`` and the added mass into ``dof_armature``.
 
-        Uses positions/velocities of the current state (before ``mj_step`` integrates it)."""
-        R = data.xmat[self.bid].reshape(3, 3)
-        f = self.submerged_fraction(data)
+        Uses positions/velocities of the current state (before ``mj_step`` integrates it). Written with
+        Python scalars: on 3-vectors that is ~10x faster than numpy calls (this runs at >= 200 Hz)."""
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = data.xmat[self.bid].tolist()
+        cx, cy, cz = self.cob_list
+        h = self.height
+        z_cob = float(data.xpos[self.bid, 2]) + r20 * cx + r21 * cy + r22 * cz
+        f = min(max((SURFACE_Z - (z_cob - 0.5 * h)) / h, 0.0), 1.0)
         self.submerged = f
-        qv = data.qvel
         d = self.dof
-        v_r = R.T @ (qv[d : d + 3] - current_world)
-        w = qv[d + 3 : d + 6]
-        nu = np.concatenate([v_r, w])
-        tau = -(self.dl + self.dq * np.abs(nu)) * nu
-        a = self.ma[:3] * v_r
-        b = self.ma[3:] * w
-        tau[:3] += np.cross(a, w)
-        tau[3:] += self.munk * np.cross(a, v_r) + np.cross(b, w)
-        tau *= f
-        self.last_wrench_body = tau
-        fb = np.array([0.0, 0.0, self.buoyancy_n * f])
-        arm = R @ self.cob
-        xf = data.xfrc_applied[self.bid]
-        xf[:3] = R @ tau[:3] + fb
-        xf[3:] = R @ tau[3:] + np.cross(arm, fb)
-        arm_t = (R * R) @ self.ma[:3]
-        self.model.dof_armature[d : d + 3] = self.base_armature[:3] + f * arm_t
-        self.model.dof_armature[d + 3 : d + 6] = self.base_armature[3:] + f * self.ma[3:]
+        vx, vy, vz, p, q, r = data.qvel[d : d + 6].tolist()
+        ux, uy, uz = current_world
+        vx, vy, vz = vx - ux, vy - uy, vz - uz
+        # relative velocity in the body frame: Rᵀ v
+        u = r00 * vx + r10 * vy + r20 * vz
+        v = r01 * vx + r11 * vy + r21 * vz
+        w = r02 * vx + r12 * vy + r22 * vz
+        (l0, l1, l2, l3, l4, l5), (q0, q1, q2, q3, q4, q5) = self.dl_list, self.dq_list
+        X = -(l0 + q0 * abs(u)) * u
+        Y = -(l1 + q1 * abs(v)) * v
+        Z = -(l2 + q2 * abs(w)) * w
+        K = -(l3 + q3 * abs(p)) * p
+        M = -(l4 + q4 * abs(q)) * q
+        N = -(l5 + q5 * abs(r)) * r
+        m0, m1, m2, m3, m4, m5 = self.ma_list
+        ax, ay, az = m0 * u, m1 * v, m2 * w  # added-mass momentum, translational
+        bx, by, bz = m3 * p, m4 * q, m5 * r  # rotational
+        # −C_A(ν)ν = [a × ω ; k·(a × v) + b × ω]
+        X += ay * r - az * q
+        Y += az * p - ax * r
+        Z += ax * q - ay * p
+        k = self.munk
+        K += k * (ay * w - az * v) + by * r - bz * q
+        M += k * (az * u - ax * w) + bz * p - bx * r
+        N += k * (ax * v - ay * u) + bx * q - by * p
+        X, Y, Z, K, M, N = X * f, Y * f, Z * f, K * f, M * f, N * f
+        self.last_wrench_body[:] = (X, Y, Z, K, M, N)
+        B = self.buoyancy_n * f
+        # world-frame wrench: R·τ, plus buoyancy (0, 0, B) at R·cob  →  torque (R·cob) × (0, 0, B)
+        ox = r00 * cx + r01 * cy + r02 * cz
+        oy = r10 * cx + r11 * cy + r12 * cz
+        data.xfrc_applied[self.bid] = (
+            r00 * X + r01 * Y + r02 * Z,
+            r10 * X + r11 * Y + r12 * Z,
+            r20 * X + r21 * Y + r22 * Z + B,
+            r00 * K + r01 * M + r02 * N + oy * B,
+            r10 * K + r11 * M + r12 * N - ox * B,
+            r20 * K + r21 * M + r22 * N,
+        )
+        ba = self.base_armature_list
+        self.model.dof_armature[d : d + 6] = (
+            ba[0] + f * (r00 * r00 * m0 + r01 * r01 * m1 + r02 * r02 * m2),
+            ba[1] + f * (r10 * r10 * m0 + r11 * r11 * m1 + r12 * r12 * m2),
+            ba[2] + f * (r20 * r20 * m0 + r21 * r21 * m1 + r22 * r22 * m2),
+            ba[3] + f * m3,
+            ba[4] + f * m4,
+            ba[5] + f * m5,
+        )
