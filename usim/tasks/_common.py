@@ -54,7 +54,7 @@ class HoldTimer:
 
 
 def relocated(obj_pos, rest_pos, lift_m: float = 0.05, shift_m: float = 0.15) -> bool:
-    """Whether an object has left its resting place: lifted ``lift_m`` above it or moved ``shift_m`` across."""
+    """Whether an object left its resting place: lifted ``lift_m`` above it or moved ``shift_m`` across."""
     d = np.asarray(obj_pos, float) - np.asarray(rest_pos, float)
     return bool(d[2] >= lift_m or np.hypot(d[0], d[1]) >= shift_m)
 

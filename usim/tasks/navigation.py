@@ -42,6 +42,7 @@ class WaypointTask(UsimTask):
         super().__init__()
         self.progress = WaypointProgress(np.zeros((1, 3)), self.accept_radius_m, self.success_radius_m)
         self.goal_yaw: float | None = None  # goto tasks: the heading to face at the goal
+        self._look: np.ndarray | None = None  # the landmark the cameras should keep in view
 
     def set_waypoints(self, waypoints: np.ndarray) -> None:
         self.progress = WaypointProgress(
@@ -50,6 +51,12 @@ class WaypointTask(UsimTask):
 
     def waypoints(self, sim: Simulator) -> np.ndarray:
         return self.progress.waypoints.copy()
+
+    def look_at(self, sim: Simulator) -> np.ndarray:
+        """The landmark point to keep in view (dock pad, tower wall, pipe under the next waypoint, hull)."""
+        if self._look is None:
+            return self.target_world(sim)[0]
+        return self._look.copy()
 
     @property
     def waypoint_index(self) -> int:
@@ -115,6 +122,7 @@ class GotoChargeStation(WaypointTask):
             return pos, heading_to(pos, pad) + rng.uniform(-0.35, 0.35)
 
         self.place_robot(sim, rng, sample, lambda _p: pad, ignore_body="dock")
+        self._look = pad
 
 
 @register_task("GotoWaterTower")
@@ -156,6 +164,9 @@ class GotoWaterTower(WaypointTask):
         goal = np.array([axis[0] + u[0] * ring, axis[1] + u[1] * ring, rng.uniform(z_lo, z_hi)])
         self.goal_yaw = heading_to(goal, axis)
         self.set_waypoints(goal[None, :])
+        self._look = np.array(
+            [axis[0] + u[0] * scene.tower_radius, axis[1] + u[1] * scene.tower_radius, goal[2]]
+        )
 
 
 # ------------------------------------------------------------------------------------------------ pipes
@@ -209,6 +220,10 @@ class InspectPipe(WaypointTask):
             return pos, heading_to(pos, first) + rng.uniform(-0.3, 0.3)
 
         self.place_robot(sim, rng, sample, lambda _p: pipe_point, ignore_body=self.pipe_body)
+
+    def look_at(self, sim: Simulator) -> np.ndarray:
+        """The pipe axis under the waypoint being approached."""
+        return self.progress.current - np.array([0.0, 0.0, self.inspect_height])
 
 
 @register_task("InspectPipe-Pool")
@@ -294,6 +309,7 @@ class ScanShip(WaypointTask):
             return pos, heading_to(pos, look) + rng.uniform(-0.3, 0.3)
 
         self.place_robot(sim, rng, sample, lambda _p: look, ignore_body=self.wreck_body)
+        self._look = look
 
 
 @register_task("ScanShip-Ancient")

@@ -68,6 +68,7 @@ class FollowBoat(UsimTask):
     robot = "stereo"
     max_duration_s = 180.0
     success_radius_m = 6.0  # the safety distance: farther than this does not count as tracking
+    safety_distance_m: ClassVar[float] = 6.0  # == success_radius_m, under the name experts look for
     required_s: ClassVar[float] = 30.0
     lost_timeout_s: ClassVar[float] = 20.0
     start_distance: ClassVar[tuple[float, float]] = (3.0, 5.0)
