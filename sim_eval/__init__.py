@@ -5,6 +5,11 @@ process), ``python -m sim_eval.offline`` (APE on a dataset split), ``python -m s
 tables over several result folders). See docs/sim_eval.md.
 """
 
+import os
+
+# Evaluation is headless: EGL unless the caller chose a backend, set before anything imports mujoco.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 from .config import EvalConfig, OfflineConfig, ServerConfig
 from .loops import LoopSettings, run_trial
 from .metrics import aggregate, summarise, wilson_interval

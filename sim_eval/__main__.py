@@ -1,10 +1,7 @@
 """``python -m sim_eval policy=<dir|expert|random|tcp://...> tasks=all trials=paper out=results/<name>``."""
 
-import os
 import sys
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, before anything imports mujoco
-
-from .runner import main  # noqa: E402
+from .runner import main  # the package __init__ has set MUJOCO_GL=egl
 
 sys.exit(main())

@@ -73,6 +73,31 @@ def initial_action(env: Any) -> np.ndarray:
     return np.zeros(ACTION_DIM, np.float32)
 
 
+def instrument_env(env: Any) -> None:
+    """Time the camera rendering inside ``env.step`` (USIM renders in ``sim.render_cameras``).
+
+    Wraps that one method on this env's simulator instance and keeps the total in
+    ``env.unwrapped.timing["render"]``, so the loop can split ``sim`` into physics and rendering.
+    """
+    base = env.unwrapped
+    sim = getattr(base, "sim", None)
+    render = getattr(sim, "render_cameras", None)
+    if render is None or getattr(render, "_sim_eval_timed", False):
+        return
+    timing = base.__dict__.setdefault("timing", {})
+    timing.setdefault("render", 0.0)
+
+    def timed(*args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return render(*args, **kwargs)
+        finally:
+            timing["render"] += time.perf_counter() - t0
+
+    timed._sim_eval_timed = True  # type: ignore[attr-defined]
+    sim.render_cameras = timed
+
+
 def _env_timing(env: Any) -> dict[str, float]:
     """The env's own cumulative section timers (e.g. physics/render), if it keeps any."""
     timing = getattr(env.unwrapped, "timing", None)

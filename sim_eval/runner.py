@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from .config import EvalConfig, check_eval_config
-from .loops import LoopSettings, run_trial
+from .loops import LoopSettings, instrument_env, run_trial
 from .metrics import summarise
 from .policies import build_policy, policy_fingerprint, policy_name
 from .protocol import TrialJob, build_jobs, load_callable, select_tasks
@@ -67,6 +67,7 @@ class TrialWorker:
         if task_id != self._env_task:
             self.close_env()
             self._env = self.make_env(task_id, **self.cfg.env)
+            instrument_env(self._env)
             self._env_task = task_id
         return self._env
 
