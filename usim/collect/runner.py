@@ -108,12 +108,20 @@ def _run_workers(cfg: CollectConfig, segments_dir: Path, todo: list[tuple[str, i
     bar = _progress(len(todo), cfg.progress)
     frames = 0
     t0 = time.perf_counter()
+    # The rate counts from the first frame report on, so worker start-up (imports, env build) is excluded.
+    first: list[float] = []  # [time, frames] at the first report
+
+    def rate(now: float) -> float:
+        return (frames - first[1]) / max(now - first[0], 1e-9) if first else 0.0
 
     def on_event(kind: str, payload) -> None:
         nonlocal frames
         if kind == "frames":
             frames += payload
-            bar.set_postfix(fps=f"{frames / max(time.perf_counter() - t0, 1e-9):.1f}", refresh=False)
+            now = time.perf_counter()
+            if not first:
+                first.extend([now, frames])
+            bar.set_postfix(fps=f"{rate(now):.1f}", refresh=False)
         elif kind == "job":
             bar.update(1)
 
@@ -125,7 +133,8 @@ def _run_workers(cfg: CollectConfig, segments_dir: Path, todo: list[tuple[str, i
             _run_spawned(cfg, segments_dir, run_id, todo, on_event)
     finally:
         bar.close()
-    return frames / max(time.perf_counter() - t0, 1e-9)
+    end = time.perf_counter()
+    return rate(end) if first and end - first[0] > 1.0 else frames / max(end - t0, 1e-9)
 
 
 def _run_spawned(cfg, segments_dir: Path, run_id: str, todo, on_event) -> None:

@@ -37,7 +37,7 @@ class UsimSource:
         if task_id not in self._envs:
             import usim
 
-            self._envs[task_id] = usim.make(task_id, image_size=self.image_size)
+            self._envs[task_id] = usim.make(task_id, image_size=self.image_size, render_mode=None)
         return self._envs[task_id]
 
     def run_episode(

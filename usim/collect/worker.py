@@ -141,7 +141,12 @@ def worker_loop(
     source = make_source(cfg.source, cfg.image_size, cfg.noise)
     catalogue = source.catalogue()
     writer = SegmentWriter(
-        segments_dir, f"seg-{run_id}-w{worker_id:02d}", cfg.image_size, cfg.segment_episodes, cfg.crf
+        segments_dir,
+        f"seg-{run_id}-w{worker_id:02d}",
+        cfg.image_size,
+        cfg.segment_episodes,
+        cfg.crf,
+        cfg.codec_preset,
     )
     parent = os.getppid()
     try:

@@ -47,13 +47,20 @@ class SegmentWriter:
     """Writes kept episodes into segment datasets of at most ``segment_episodes`` episodes each."""
 
     def __init__(
-        self, segments_dir: Path, prefix: str, image_size: int, segment_episodes: int, crf: int = 30
+        self,
+        segments_dir: Path,
+        prefix: str,
+        image_size: int,
+        segment_episodes: int,
+        crf: int = 30,
+        codec_preset: str | None = "veryfast",
     ):
         self.segments_dir = segments_dir
         self.prefix = prefix
         self.image_size = image_size
         self.segment_episodes = segment_episodes
         self.crf = crf
+        self.codec_preset = codec_preset
         self._seq = 0
         self._ds = None
         self._name: str | None = None
@@ -89,7 +96,9 @@ class SegmentWriter:
                 root=self.segment_path,
                 robot_type=ROBOT_TYPE,
                 use_videos=True,
-                rgb_encoder=RGBEncoderConfig(vcodec="h264", pix_fmt="yuv420p", g=2, crf=self.crf),
+                rgb_encoder=RGBEncoderConfig(
+                    vcodec="h264", pix_fmt="yuv420p", g=2, crf=self.crf, preset=self.codec_preset
+                ),
                 streaming_encoding=True,
                 encoder_threads=1,
                 metadata_buffer_size=self.segment_episodes,

@@ -1,0 +1,104 @@
+"""End-to-end collection rate: simulate + render two cameras + encode (h264) + write, 1 and 2 workers.
+
+    .venv/bin/python benchmarks/bench_collect.py [--size 128] [--episodes 2] [--seconds 10] [--source usim]
+
+Each row runs ``usim.collect.collect`` into a fresh folder (the merge included) and reports the rate its
+workers sustained (frames / collection wall time) and the whole command's rate (spawn, merge included).
+The projected ``usim_full`` time is the paper's 905K frames at the sustained rate. With ``--source fake``
+it measures the write path alone (no simulator), an upper bound for what the collector adds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import tempfile
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+from usim.collect import collect, parse_overrides  # noqa: E402
+
+PAPER_FRAMES = 905_000
+TARGET_FPS = 85.0
+
+
+def _tasks(source: str) -> list[str]:
+    if source == "fake":
+        return ["FakePickBlue-Factory", "FakeGotoCharge"]
+    from usim.collect.usim_source import UsimSource
+
+    cat = UsimSource().catalogue()
+    preset = [t for t, info in cat.items() if info.in_presets]
+    # one arm and one stereo task when the paper's tasks exist, else whatever is registered
+    picks = []
+    for robot in ("arm", "stereo"):
+        pool = [t for t in (preset or list(cat)) if cat[t].robot == robot]
+        picks += pool[:1]
+    return picks or list(cat)[:2]
+
+
+def run(source: str, workers: int, size: int, episodes: int, seconds: float, tasks: list[str]) -> dict:
+    out = tempfile.mkdtemp(prefix="bench_collect_")
+    try:
+        args = [
+            "preset=usim_mini",
+            f"source={source}",
+            f"out={out}/ds",
+            f"workers={workers}",
+            f"image_size={size}",
+            f"episodes={episodes}",
+            f"max_duration_s={seconds}",
+            "keep_failures=true",
+            "progress=false",
+            f"tasks=[{','.join(tasks)}]",
+        ]
+        t0 = time.perf_counter()
+        result = collect(parse_overrides(args))
+        wall = time.perf_counter() - t0
+        frames = sum(r.num_frames for r in result.kept)
+        return {"frames": frames, "sustained": result.frames_per_s, "end_to_end": frames / wall, "wall": wall}
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--size", type=int, default=128)
+    p.add_argument("--episodes", type=int, default=2, help="episodes per task")
+    p.add_argument("--seconds", type=float, default=10.0, help="episode length cap (s)")
+    p.add_argument("--source", default="usim", choices=["usim", "fake"])
+    p.add_argument("--workers", default="1,2")
+    p.add_argument("--repeats", type=int, default=1)
+    a = p.parse_args()
+    tasks = _tasks(a.source)
+    print(f"source={a.source} tasks={tasks} size={a.size}^2 episodes/task={a.episodes} cap={a.seconds}s")
+    print(f"cpu cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.1f}")
+    rows = []
+    for w in (int(x) for x in a.workers.split(",")):
+        runs = [run(a.source, w, a.size, a.episodes, a.seconds, tasks) for _ in range(a.repeats)]
+        sustained = statistics.median(r["sustained"] for r in runs)
+        e2e = statistics.median(r["end_to_end"] for r in runs)
+        rows.append((w, runs[0]["frames"], sustained, e2e, statistics.median(r["wall"] for r in runs)))
+    base = rows[0][2]
+    header = (
+        "| workers | frames | sustained frames/s | end-to-end frames/s | wall s | vs 1 worker | usim_full |"
+    )
+    print("\n" + header)
+    print("|---|---|---|---|---|---|---|")
+    for w, frames, sustained, e2e, wall in rows:
+        hours = PAPER_FRAMES / sustained / 3600
+        ratio = sustained / base
+        print(f"| {w} | {frames} | {sustained:.1f} | {e2e:.1f} | {wall:.1f} | {ratio:.2f}x | {hours:.1f} h |")
+    best = max(r[2] for r in rows)
+    verdict = "meets" if best >= TARGET_FPS else "misses"
+    print(
+        f"\nbest sustained {best:.1f} frames/s {verdict} the {TARGET_FPS:.0f} frames/s target (905K in 3 h)"
+    )
+
+
+if __name__ == "__main__":
+    main()
