@@ -3,10 +3,11 @@
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_render.py [--repeats 5] [--frames 20]
         [--tasks ScanShip-Ancient PickBlue-Factory] [--settings fast mujoco shadows]
 
-Columns are env steps per second with TWO cameras (each rendered once per step) and ms per step, median
-over repeats: `raw` = updateScene + mjr_render + RGB readback; `+depth` = RGB and depth from the same
-render + depth linearisation; `+optics` = `CameraRenderer.render` (depth + Beer-Lambert, lamps, snow,
-noise) as the env uses it; `optics` = the numpy optics alone for two images.
+Columns are env steps per second with TWO cameras (each rendered once per step, wall clock) and, in
+brackets, CPU ms per step of this process (llvmpipe threads included), medians over repeats:
+`raw` = updateScene + mjr_render + RGB readback; `+depth` = RGB and depth from the same render + depth
+linearisation; `+optics` = `CameraRenderer.render` (depth + Beer-Lambert, lamps, snow, noise) as the env
+uses it; `optics` = the numpy optics alone for two images.
 """
 
 from __future__ import annotations
@@ -59,18 +60,22 @@ def scene_xml(n_geoms: int, seed: int = 0) -> str:
 </mujoco>"""
 
 
-def _median_rates(fns: dict, frames: int, repeats: int) -> dict[str, float]:
-    """Median rate of each variant; variants are interleaved per repeat so load drift hits all alike."""
+def _median_rates(fns: dict, frames: int, repeats: int) -> dict[str, tuple[float, float]]:
+    """Per variant: (median steps/s by wall clock, median CPU ms per step of this process, rasteriser
+    threads included). Variants are interleaved per repeat so load drift hits all alike; on a shared
+    machine the CPU figure is the stable one (it is what parallel workers compete for)."""
     for fn in fns.values():
         fn()  # warm-up (shader compile, texture upload)
     rates: dict[str, list[float]] = {k: [] for k in fns}
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(repeats):
         for name, fn in fns.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for _ in range(frames):
                 fn()
             rates[name].append(frames / (time.perf_counter() - t0))
-    return {k: statistics.median(v) for k, v in rates.items()}
+            cpu[name].append(1e3 * (time.process_time() - c0) / frames)
+    return {k: (statistics.median(rates[k]), statistics.median(cpu[k])) for k in fns}
 
 
 def synthetic_world(n_geoms: int):
@@ -97,7 +102,9 @@ SETTINGS = {  # CameraRenderer options per row label
 }
 
 
-def bench(world, size: int, frames: int, repeats: int, setting: str = "fast") -> dict[str, float]:
+def bench(
+    world, size: int, frames: int, repeats: int, setting: str = "fast"
+) -> dict[str, tuple[float, float]]:
     model, data, cams, owner = world
     water = WaterParams.jerlov("coastal", light_on=True, marine_snow=1.0, noise_std=0.01)
     rng = np.random.default_rng(0)
@@ -139,7 +146,7 @@ def main() -> None:
         f"mujoco {mujoco.__version__}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, two cameras per step, "
         f"{os.cpu_count()} CPUs, load average at start {os.getloadavg()[0]:.2f}"
     )
-    print(f"median of {args.repeats} repeats x {args.frames} steps; steps/s (ms per step)")
+    print(f"median of {args.repeats} repeats x {args.frames} steps; wall steps/s (CPU ms per step)")
     cols = ["raw", "+depth", "+optics", "optics"]
     head = f"| {'world':>18} | {'geoms':>5} | {'size':>4} | {'setting':>7} | "
     print(head + " | ".join(f"{c:>15}" for c in cols) + " |")
@@ -151,7 +158,7 @@ def main() -> None:
         for setting in args.settings:
             for size in args.sizes:
                 res = bench(world, size, args.frames, args.repeats, setting)
-                cells = " | ".join(f"{res[c]:7.1f} ({1e3 / res[c]:5.2f})" for c in cols)
+                cells = " | ".join(f"{res[c][0]:7.1f} ({res[c][1]:5.2f})" for c in cols)
                 print(
                     f"| {label:>18} | {world[0].ngeom:>5} | {size:>4} | {setting:>7} | {cells} |", flush=True
                 )
