@@ -53,7 +53,7 @@ class ChargingStationScene(ProceduralScene):
         spec.add_material(name="m_station_glow", rgba=[0.1, 1.0, 0.4, 1], emission=1.0)
 
         heights = g.terrain_heights(
-            96, 96, HALF, HALF, FLOOR_Z, seed=53, amplitude=0.8, flat_radius=4.0, flat_amplitude=0.02, rim=2.0
+            48, 48, HALF, HALF, FLOOR_Z, seed=53, amplitude=0.8, flat_radius=4.0, flat_amplitude=0.02, rim=2.0
         )
         self.core.terrain = g.add_terrain(spec, "station_terrain", heights, HALF, HALF, "m_station_sand")
 

@@ -52,7 +52,7 @@ class LakeScene(ProceduralScene):
         g.material(spec, "m_lake_weed", None, rgba=(0.20, 0.35, 0.10, 1))
 
         heights = g.terrain_heights(
-            96, 96, HALF, HALF, FLOOR_Z, seed=64, amplitude=0.7, flat_radius=3.0, flat_amplitude=0.05, rim=3.0
+            48, 48, HALF, HALF, FLOOR_Z, seed=64, amplitude=0.7, flat_radius=3.0, flat_amplitude=0.05, rim=3.0
         )
         self.core.terrain = g.add_terrain(spec, "lake_terrain", heights, HALF, HALF, "m_lake_mud")
 

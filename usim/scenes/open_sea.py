@@ -48,7 +48,7 @@ class OpenSeaScene(ProceduralScene):
         g.material(spec, "m_sea_cabin", None, rgba=(0.15, 0.25, 0.45, 1))
         g.material(spec, "m_sea_buoy", None, rgba=(1.0, 0.45, 0.0, 1))
 
-        heights = g.terrain_heights(64, 64, HALF, HALF, FLOOR_Z, seed=74, amplitude=2.0, octaves=4)
+        heights = g.terrain_heights(48, 48, HALF, HALF, FLOOR_Z, seed=74, amplitude=2.0, octaves=4)
         self.core.terrain = g.add_terrain(spec, "sea_terrain", heights, HALF, HALF, "m_sea_floor")
         wb = spec.worldbody
         surface = g.box(wb, (0, 0, 0.02), (HALF, HALF, 0.01), "m_sea_surface", name="sea_surface")

@@ -63,7 +63,7 @@ class PipelineScene(ProceduralScene):
         g.material(spec, "m_pipeline_support", None, rgba=(0.55, 0.55, 0.55, 1))
         g.material(spec, "m_pipeline_rock", "pipeline_rock")
 
-        n = 100
+        n = 56
         base = g.value_noise((n, n), seed=34, octaves=5, base_cells=3) - 0.5
         ys = np.linspace(-HALF, HALF, n)[:, None]
         xs = np.linspace(-HALF, HALF, n)[None, :]

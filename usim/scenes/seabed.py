@@ -38,7 +38,7 @@ class SeabedScene(ProceduralScene):
         g.material(spec, "m_seabed_coral", None, rgba=(0.85, 0.45, 0.35, 1))
 
         heights = g.terrain_heights(
-            96, 96, HALF, HALF, FLOOR_Z, seed=23, amplitude=0.9, flat_radius=5.0, flat_amplitude=0.03, rim=2.5
+            48, 48, HALF, HALF, FLOOR_Z, seed=23, amplitude=0.9, flat_radius=5.0, flat_amplitude=0.03, rim=2.5
         )
         self.core.terrain = g.add_terrain(spec, "seabed_terrain", heights, HALF, HALF, "m_seabed_sand")
         self.core.surfaces.append(Surface("seabed_centre", (0.0, 0.0), (3.0, 3.0), top_z=None))

@@ -64,8 +64,8 @@ class ModernWreckScene(ProceduralScene):
         g.material(spec, "m_modern_white", "modern_rust", rgba=(1.6, 1.6, 1.6, 1), texrepeat=(2, 2))
         g.material(spec, "m_modern_container", None, rgba=(0.1, 0.45, 0.55, 1))
         heights = g.terrain_heights(
-            96,
-            96,
+            48,
+            48,
             half,
             half,
             self.floor_z,
@@ -172,8 +172,8 @@ class AncientWreckScene(ProceduralScene):
         g.material(spec, "m_ancient_clay", "ancient_clay")
         g.material(spec, "m_ancient_weed", None, rgba=(0.25, 0.40, 0.12, 1))
         heights = g.terrain_heights(
-            96,
-            96,
+            48,
+            48,
             half,
             half,
             self.floor_z,

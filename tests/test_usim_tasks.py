@@ -1,0 +1,280 @@
+"""The paper's twenty tasks: declarations, deterministic resets, visible starts, and the success rules on
+constructed cases (teleported states, no long rollouts)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from usim.sim import SimConfig, Simulator
+from usim.tasks import get_task, list_tasks
+from usim.tasks._common import HoldTimer, TrackTimer, WaypointProgress, relocated
+
+PAPER_TASKS = {
+    "grasping": [f"Pick{o}-{s}" for s in ("Factory", "Shallow") for o in ("Blue", "BlueX", "Pipe0", "Pipe1",
+                                                                         "Red", "RedX")],
+    "navigation": ["GotoChargeStation", "GotoWaterTower", "InspectPipe-Pool", "InspectPipe-Sea",
+                   "ScanShip-Ancient", "ScanShip-Modern"],
+    "transport": ["TransferRed-Shallow"],
+    "tracking": ["FollowBoat"],
+}
+ALL = [t for ts in PAPER_TASKS.values() for t in ts]
+DT = 0.1
+
+_CACHE: dict[str, tuple[Simulator, object]] = {}
+
+
+def world(task_id: str):
+    """One Simulator per task for the whole module (building is the slow part)."""
+    if task_id not in _CACHE:
+        task = get_task(task_id)()
+        _CACHE[task_id] = (Simulator(task.scene, task, config=SimConfig(underwater_optics=False)), task)
+    return _CACHE[task_id]
+
+
+def snapshot(sim, task) -> np.ndarray:
+    target, R = task.target_world(sim)
+    parts = [sim.robot_pose()[0], target, R.ravel(), task.waypoints(sim).ravel()]
+    return np.concatenate(parts)
+
+
+# ------------------------------------------------------------------------------------------------ registry
+def test_exactly_the_paper_tasks_are_registered():
+    assert len(ALL) == 20
+    for category, ids in PAPER_TASKS.items():
+        assert set(ids) <= set(list_tasks(category)), category
+        for tid in ids:
+            assert get_task(tid).category == category
+
+
+def test_unknown_task_lists_valid_ids():
+    with pytest.raises(KeyError, match="PickBlue-Factory"):
+        get_task("PickGreen-Moon")
+
+
+@pytest.mark.parametrize("task_id", ALL)
+def test_declaration(task_id):
+    cls = get_task(task_id)
+    assert cls.robot == ("stereo" if cls.category in ("navigation", "tracking") else "arm")
+    assert len(cls.instructions) >= 4 and len(set(cls.instructions)) == len(cls.instructions)
+    assert 180.0 <= cls.max_duration_s <= 450.0
+
+
+# ------------------------------------------------------------------------------------------------ resets
+@pytest.mark.parametrize("task_id", ALL)
+def test_reset_is_deterministic_and_seed_dependent(task_id):
+    sim, task = world(task_id)
+    sim.reset(11)
+    a = snapshot(sim, task)
+    ell_a = task.shortest_path_length(sim)
+    sim.reset(12)
+    b = snapshot(sim, task)
+    sim.reset(11)
+    assert np.array_equal(a, snapshot(sim, task)), "same seed must give the same start, objects and goal"
+    assert task.shortest_path_length(sim) == ell_a > 0.0
+    assert a.shape != b.shape or not np.allclose(a, b), "different seeds must differ"
+
+
+@pytest.mark.parametrize("task_id", ALL)
+def test_start_sees_the_target(task_id):
+    sim, task = world(task_id)
+    for seed in (1, 2, 3):
+        sim.reset(seed)
+        assert task.start_visible, f"seed {seed}: no start found that sees the target"
+        st = task.evaluate(sim)
+        assert not st.success and st.failure is None
+        m = task.metrics(sim)
+        assert m["distance_to_target"] > 0 and m["shortest_path_length"] > 0
+
+
+# ------------------------------------------------------------------------------------------------ pure rules
+def test_hold_timer_three_seconds():
+    timer = HoldTimer(3.0)
+    ts = np.arange(0.0, 2.95, DT)
+    assert not any(timer.update(t, True) for t in ts)
+    assert timer.update(3.0, True)
+
+
+def test_hold_timer_drop_resets():
+    timer = HoldTimer(3.0)
+    for t in np.arange(0.0, 2.55, DT):
+        timer.update(t, True)
+    assert not timer.update(2.6, False)  # dropped
+    assert not any(timer.update(t, True) for t in np.arange(2.7, 5.65, DT))
+    assert timer.update(5.7, True)  # 3 s after the re-grasp
+
+
+def test_relocated():
+    rest = np.array([0.0, 0.0, -5.0])
+    assert not relocated(rest + [0.0, 0.0, 0.03], rest)
+    assert relocated(rest + [0.0, 0.0, 0.06], rest)
+    assert relocated(rest + [0.2, 0.0, 0.0], rest)
+
+
+def test_waypoints_in_order():
+    wps = np.array([[0.0, 0, 0], [5.0, 0, 0], [10.0, 0, 0]])
+    prog = WaypointProgress(wps, accept_radius=1.0, final_radius=0.5)
+    assert not prog.update(np.array([10.0, 0, 0]))  # the last one first does not count
+    assert prog.index == 0
+    assert not prog.update(np.array([0.5, 0, 0]))
+    assert not prog.update(np.array([5.9, 0, 0]))
+    assert prog.index == 2
+    assert not prog.update(np.array([9.4, 0, 0]))  # inside accept radius but outside the final radius
+    assert prog.update(np.array([9.6, 0, 0]))
+
+
+def test_track_timer_cumulative_and_lost():
+    timer = TrackTimer(required_s=3.0, safety_distance=5.0, lost_timeout_s=2.0)
+    for t in np.arange(0.0, 1.55, DT):
+        assert timer.update(t, True, 3.0) == (False, None)
+    for t in np.arange(1.6, 2.55, DT):  # out of range: no time counts
+        timer.update(t, True, 7.0)
+    ok, _ = timer.update(2.6, True, 3.0)
+    assert not ok and abs(timer.tracked_s - 1.6) < 1e-6
+    lost = TrackTimer(required_s=3.0, safety_distance=5.0, lost_timeout_s=2.0)
+    lost.update(0.0, True, 3.0)
+    out = [lost.update(t, False, 3.0) for t in np.arange(0.1, 2.35, DT)]
+    assert out[-1][1] is not None and not out[-1][0]
+
+
+# ------------------------------------------------------------------------------------------------ sim cases
+def _advance(sim, dt=DT):
+    sim.data.time += dt
+
+
+@pytest.mark.parametrize("task_id", ["PickBlue-Factory", "PickPipe1-Shallow"])
+def test_grasp_held_three_seconds_succeeds(task_id, monkeypatch):
+    sim, task = world(task_id)
+    sim.reset(4)
+    body = task.object_body
+    rest = task.rest_pos.copy()
+    monkeypatch.setattr(sim, "grasped", lambda name: name == body)
+    status = None
+    for k in range(32):
+        sim.set_body_pose(body, rest + [0.0, 0.0, 0.1])
+        _advance(sim)
+        status = task.evaluate(sim)
+        if k < 29:
+            assert not status.success, f"success after only {k * DT:.1f} s"
+    assert status.success and status.stage_success
+
+
+def test_grasp_dropped_object_fails(monkeypatch):
+    sim, task = world("PickRed-Factory")
+    sim.reset(5)
+    body, rest = task.object_body, task.rest_pos.copy()
+    held = {"on": True}
+    monkeypatch.setattr(sim, "grasped", lambda name: held["on"] and name == body)
+    for k in range(60):
+        if k == 20:
+            held["on"] = False  # dropped after 2 s: it falls back to where it lay
+        sim.set_body_pose(body, rest + ([0.0, 0.0, 0.1] if held["on"] else [0.0, 0.0, 0.0]))
+        _advance(sim)
+        assert not task.evaluate(sim).success
+
+
+def test_grasp_not_lifted_fails(monkeypatch):
+    sim, task = world("PickBlueX-Shallow")
+    sim.reset(6)
+    monkeypatch.setattr(sim, "grasped", lambda name: True)  # touching but not moving it
+    for _ in range(40):
+        _advance(sim)
+        assert not task.evaluate(sim).success
+
+
+def _fly_through(sim, task, points):
+    status = None
+    for p in points:
+        sim.set_robot_pose(p, 0.0)
+        _advance(sim)
+        status = task.evaluate(sim)
+    return status
+
+
+@pytest.mark.parametrize("task_id", PAPER_TASKS["navigation"])
+def test_navigation_success_needs_all_waypoints_in_order(task_id):
+    sim, task = world(task_id)
+    sim.reset(7)
+    wps = task.waypoints(sim)
+    status = _fly_through(sim, task, [wps[-1]])
+    assert status.success == (len(wps) == 1), "the last waypoint alone only counts for goto tasks"
+    sim.reset(7)
+    target, _ = task.target_world(sim)
+    assert np.allclose(target, wps[0]), "the CAP target is the next waypoint"
+    status = _fly_through(sim, task, list(wps))
+    assert status.success
+    assert task.metrics(sim)["waypoints_reached"] == len(wps)
+
+
+@pytest.mark.parametrize("task_id", ["GotoChargeStation", "InspectPipe-Sea"])
+def test_navigation_outside_radius_fails(task_id):
+    sim, task = world(task_id)
+    sim.reset(8)
+    wps = task.waypoints(sim)
+    near_miss = [w + np.array([0.0, 0.0, task.success_radius_m + 0.3]) for w in wps]
+    status = _fly_through(sim, task, near_miss)
+    assert not status.success
+
+
+def test_transport_stage_then_goal(monkeypatch):
+    sim, task = world("TransferRed-Shallow")
+    sim.reset(9)
+    body, rest = task.object_body, task.rest_pos.copy()
+    target, _ = task.target_world(sim)
+    assert np.allclose(target, sim.body_pose(body)[0]), "before the grasp the CAP target is the object"
+    monkeypatch.setattr(sim, "grasped", lambda name: name == body)
+    sim.set_body_pose(body, rest + [0.0, 0.0, 0.2])
+    _advance(sim)
+    status = task.evaluate(sim)
+    assert status.stage_success and not status.success
+    assert np.allclose(task.target_world(sim)[0], task.goal), "while carried the CAP target is the goal"
+    for s in np.linspace(0.0, 1.0, 10):
+        sim.set_body_pose(body, (1 - s) * (rest + [0, 0, 0.2]) + s * (task.goal + [0, 0, 0.1]))
+        _advance(sim)
+        status = task.evaluate(sim)
+    assert status.success and status.stage_success
+
+
+def test_transport_object_elsewhere_fails(monkeypatch):
+    sim, task = world("TransferRed-Shallow")
+    sim.reset(10)
+    body = task.object_body
+    monkeypatch.setattr(sim, "grasped", lambda name: name == body)
+    away = task.goal + np.array([task.success_radius_m + 0.4, 0.0, 0.3])
+    sim.set_body_pose(body, away)
+    _advance(sim)
+    status = task.evaluate(sim)
+    assert status.stage_success and not status.success
+
+
+def _ride_under_boat(sim, task, seconds, facing_away=False):
+    status = None
+    for _ in range(int(round(seconds / DT))):
+        _advance(sim)
+        boat = task.boat_point(sim.time, sim.scene)
+        x, y, yaw = task.course.pose(sim.time)
+        behind = boat - 4.0 * np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        behind[2] = -1.5  # the boat ~17 deg above the camera axis
+        heading = np.arctan2(boat[1] - behind[1], boat[0] - behind[0]) + (np.pi if facing_away else 0.0)
+        sim.set_robot_pose(behind, heading)
+        status = task.evaluate(sim)
+        if status.success or status.failure:
+            break
+    return status
+
+
+def test_follow_boat_success_and_boat_moves():
+    sim, task = world("FollowBoat")
+    sim.reset(3)
+    p0 = sim.body_pose("boat")[0]
+    status = _ride_under_boat(sim, task, task.required_s + 1.0)
+    assert status.success
+    assert np.linalg.norm(sim.body_pose("boat")[0] - p0) > 5.0, "the boat must move"
+    assert task.metrics(sim)["mean_target_distance"] < task.safety_distance_m
+
+
+def test_follow_boat_losing_view_fails():
+    sim, task = world("FollowBoat")
+    sim.reset(3)
+    status = _ride_under_boat(sim, task, task.lost_timeout_s + 2.0, facing_away=True)
+    assert status.failure is not None and not status.success
