@@ -83,6 +83,23 @@ def test_marker_rendered_where_projected(world, renderer):
     assert abs(cols.mean() + 0.5 - u) < 1.5 and abs(rows.mean() + 0.5 - v) < 1.5
 
 
+def test_sensorsize_camera_projection_matches_render():
+    xml = """<mujoco><visual><map znear="0.002" zfar="40"/></visual><worldbody><light pos="0 0 3"/>
+      <camera name="s" pos="0 0 0" sensorsize="0.006 0.004" focal="0.004 0.004" resolution="96 64"
+              principal="0.0005 0.0003"/>
+      <geom type="box" size="10 10 0.01" pos="0 0 -5" rgba=".5 .5 .5 1"/>
+      <geom type="sphere" size="0.1" pos="0.9 0.5 -4" rgba="1 0 0 1"/></worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    with CameraRenderer(model, 96, 64) as r:
+        rgb, depth = r.render_raw(data, "s")
+    rows, cols = np.nonzero((rgb[..., 0] > 150) & (rgb[..., 1] < 80))
+    u, v, _, _ = project_point(model, data, "s", (0.9, 0.5, -4), 96, 64)
+    assert abs(cols.mean() + 0.5 - u) < 1.0 and abs(rows.mean() + 0.5 - v) < 1.0
+    assert depth[5, 5] == pytest.approx(4.99, rel=0.02)
+
+
 def test_render_deterministic_for_fixed_rng(world, renderer):
     water = WaterParams.jerlov("turbid", marine_snow=3.0, noise_std=0.01, light_on=True)
     a = renderer.render(world[1], ["down"], water, np.random.default_rng(11))["down"]

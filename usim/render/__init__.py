@@ -2,7 +2,14 @@
 Beer-Lambert attenuation with back-scatter, sunlight fading with depth, vehicle lamps, marine snow; plus
 the mp4 writer and frame composer everyone uses."""
 
-from usim.render.camera import CameraRenderer, camera_fovy_deg, camera_id, in_view, project_point
+from usim.render.camera import (
+    CameraRenderer,
+    camera_fovy_deg,
+    camera_frustum,
+    camera_id,
+    in_view,
+    project_point,
+)
 from usim.render.optics import apply_underwater_optics, pixel_directions, pixel_rays, view_up_component
 from usim.render.video import VideoWriter, best_codec, compose_frame
 from usim.render.water import JERLOV_TYPES, WaterParams
@@ -14,6 +21,7 @@ __all__ = [
     "WaterParams",
     "apply_underwater_optics",
     "best_codec",
+    "camera_frustum",
     "camera_fovy_deg",
     "camera_id",
     "compose_frame",

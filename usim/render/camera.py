@@ -16,7 +16,9 @@ import mujoco  # noqa: E402
 import numpy as np
 
 from usim.render.optics import (  # noqa: E402
+    Frustum,
     apply_underwater_optics,
+    fovy_frustum,
     pixel_directions,
     pixel_rays,
     view_up_component,
@@ -39,13 +41,25 @@ def camera_id(model: mujoco.MjModel, camera_name: str | int) -> int:
     return cid
 
 
+def camera_frustum(model: mujoco.MjModel, cid: int, width: int, height: int) -> Frustum:
+    """(left, right, bottom, top) of the image at unit distance, as `mjv_updateScene` sets the frustum.
+
+    fovy cameras: vertical fovy, horizontal from the image aspect. focal/sensorsize cameras (MJCF
+    `sensorsize`, `focal`/`focalpixel`, `principal`): fixed by the sensor, whatever the image aspect
+    (checked against a render in the tests).
+    """
+    sx, sy = model.cam_sensorsize[cid]
+    if sy > 0:
+        fx, fy, px, py = model.cam_intrinsic[cid]
+        cx = px / fx
+        return (cx - 0.5 * sx / fx, cx + 0.5 * sx / fx, -(0.5 * sy + py) / fy, (0.5 * sy - py) / fy)
+    return fovy_frustum(width, height, float(model.cam_fovy[cid]))
+
+
 def camera_fovy_deg(model: mujoco.MjModel, cid: int, width: int, height: int) -> float:
-    """Vertical field of view the renderer uses (fovy, or the one implied by focal/sensorsize cameras)."""
-    sensor = model.cam_sensorsize[cid]
-    if sensor[1] > 0:  # camera given by focal length and sensor size (MJCF focal/sensorsize attributes)
-        fy = model.cam_intrinsic[cid][1]
-        return float(np.rad2deg(2.0 * np.arctan(0.5 * sensor[1] / fy)))
-    return float(model.cam_fovy[cid])
+    """Vertical field of view the renderer uses (fovy, or the one implied by a focal/sensorsize camera)."""
+    _, _, bottom, top = camera_frustum(model, cid, width, height)
+    return float(np.rad2deg(np.arctan(top) - np.arctan(bottom)))
 
 
 def project_point(
@@ -64,9 +78,9 @@ def project_point(
     dist = float(np.linalg.norm(local))
     if forward <= 1e-9:
         return float("nan"), float("nan"), forward, dist
-    f = 0.5 * height / np.tan(np.deg2rad(camera_fovy_deg(model, cid, width, height)) / 2.0)
-    u = 0.5 * width + f * local[0] / forward
-    v = 0.5 * height - f * local[1] / forward
+    left, right, bottom, top = camera_frustum(model, cid, width, height)
+    u = (local[0] / forward - left) / (right - left) * width
+    v = (top - local[1] / forward) / (top - bottom) * height
     return float(u), float(v), forward, dist
 
 
@@ -150,7 +164,7 @@ class CameraRenderer:
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
         self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
         self._depth = np.empty((self.height, self.width), dtype=np.float32)
-        self._rays: dict[int, tuple[float, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._rays: dict[int, tuple[Frustum, np.ndarray, np.ndarray, np.ndarray]] = {}
         self.render_calls = 0  # mjr_render calls so far (one per camera per frame)
         near, _ = self.clip_planes()
         if near > 0.05:
@@ -169,12 +183,12 @@ class CameraRenderer:
         return float(self.model.vis.map.znear) * extent, float(self.model.vis.map.zfar) * extent
 
     def _camera_rays(self, cid: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(range per axial depth, cos off axis, 3 x H x W unit directions), cached per camera and fovy."""
-        fovy = camera_fovy_deg(self.model, cid, self.width, self.height)
+        """(range per axial depth, cos off axis, 3 x H x W unit directions), cached per camera frustum."""
+        frustum = camera_frustum(self.model, cid, self.width, self.height)
         cached = self._rays.get(cid)
-        if cached is None or cached[0] != fovy:
-            ray, cos_axis = pixel_rays(self.width, self.height, fovy)
-            cached = (fovy, ray, cos_axis, pixel_directions(self.width, self.height, fovy))
+        if cached is None or cached[0] != frustum:
+            ray, cos_axis = pixel_rays(self.width, self.height, frustum=frustum)
+            cached = (frustum, ray, cos_axis, pixel_directions(self.width, self.height, frustum=frustum))
             self._rays[cid] = cached
         return cached[1], cached[2], cached[3]
 

@@ -24,12 +24,28 @@ _MAX_OBJECT_DEPTH_BELOW_M = 100.0  # cap on how far below the camera an object's
 MAX_EXPOSURE_GAIN = 8.0  # auto-exposure brightens dim scenes at most this much (then noise shows)
 
 
-def pixel_directions(width: int, height: int, fovy_deg: float) -> np.ndarray:
+Frustum = tuple[float, float, float, float]  # (left, right, bottom, top) at unit distance, camera frame
+
+
+def fovy_frustum(width: int, height: int, fovy_deg: float) -> Frustum:
+    """MuJoCo's fovy convention: vertical field of view, horizontal from the image's aspect ratio."""
+    t = float(np.tan(np.deg2rad(fovy_deg) / 2.0))
+    r = t * width / height
+    return (-r, r, -t, t)
+
+
+def _pixel_coords(width: int, height: int, frustum: Frustum) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised camera coordinates (x right, y up, at unit distance) of each pixel centre."""
+    left, right, bottom, top = frustum
+    x = left + (np.arange(width, dtype=np.float64) + 0.5) * (right - left) / width
+    y = top - (np.arange(height, dtype=np.float64) + 0.5) * (top - bottom) / height  # rows run down
+    return x, y
+
+
+def pixel_directions(width: int, height: int, fovy_deg: float | None = None, frustum: Frustum | None = None):
     """3 x H x W unit ray directions in the camera frame (x right, y up, looking along -z)."""
-    f = 0.5 * height / np.tan(np.deg2rad(fovy_deg) / 2.0)
-    x = (np.arange(width, dtype=np.float64) + 0.5 - 0.5 * width) / f
-    y = (np.arange(height, dtype=np.float64) + 0.5 - 0.5 * height) / f  # image rows run down
-    X, Y = np.meshgrid(x, -y)
+    x, y = _pixel_coords(width, height, frustum or fovy_frustum(width, height, fovy_deg))
+    X, Y = np.meshgrid(x, y)
     dirs = np.stack([X, Y, -np.ones_like(X)])
     return (dirs / np.linalg.norm(dirs, axis=0, keepdims=True)).astype(np.float32)
 
@@ -43,15 +59,15 @@ def view_up_component(directions: np.ndarray, cam_xmat: np.ndarray) -> np.ndarra
     return up
 
 
-def pixel_rays(width: int, height: int, fovy_deg: float) -> tuple[np.ndarray, np.ndarray]:
-    """(range_per_planar_depth, cos_off_axis) images for a pinhole camera with MuJoCo's fovy convention.
+def pixel_rays(
+    width: int, height: int, fovy_deg: float | None = None, frustum: Frustum | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(range_per_axial_depth, cos_off_axis) images for a pinhole camera (fovy, or an explicit frustum).
 
     MuJoCo's depth buffer holds depth along the optical axis; light travels along the ray, which is
     longer by 1/cos(angle off axis) = sqrt(1 + x^2 + y^2) at normalised image coordinates (x, y).
     """
-    f = 0.5 * height / np.tan(np.deg2rad(fovy_deg) / 2.0)
-    x = (np.arange(width, dtype=np.float64) + 0.5 - 0.5 * width) / f
-    y = (np.arange(height, dtype=np.float64) + 0.5 - 0.5 * height) / f
+    x, y = _pixel_coords(width, height, frustum or fovy_frustum(width, height, fovy_deg))
     ray = np.sqrt(1.0 + x[None, :] ** 2 + y[:, None] ** 2)
     return ray.astype(np.float32), (1.0 / ray).astype(np.float32)
 
