@@ -106,3 +106,54 @@ def test_expert_cannot_be_served():
 
     with pytest.raises(ValueError, match="ground-truth"):
         PolicyServer(ExpertPolicy("sim_eval.testing:make_toy_expert"), "127.0.0.1", 0)
+
+
+@pytest.mark.slow
+def test_serve_true_runs_a_checkpoint_in_one_server_process(tmp_path):
+    """A real (tiny, random-init) U0 checkpoint loaded by the server process; the loop talks to it."""
+    from sim_eval.config import EvalConfig, parse_overrides
+    from sim_eval.results import read_trials
+    from sim_eval.runner import run_eval
+    from sim_eval.testing import tiny_u0_checkpoint
+
+    tiny_u0_checkpoint(tmp_path / "ck")
+    cfg = parse_overrides(
+        EvalConfig,
+        [
+            f"policy={tmp_path / 'ck'}",
+            "serve=true",
+            "task_source=sim_eval.testing:toy_catalogue",
+            "env_factory=sim_eval.testing:make_toy_env",
+            "tasks=ToyGoto-A",
+            "trials=1",
+            "max_steps=20",
+            "videos=0",
+            f"out={tmp_path / 'run'}",
+        ],
+    )
+    s = run_eval(cfg, log=lambda m: None)
+    (rec,) = read_trials(tmp_path / "run" / "trials.jsonl")
+    assert s["run"]["errors"] == 0 and rec["mode"] == "chunk"
+    assert rec["steps"] == 20 and rec["inferences"] == 2  # U0's 16-step chunks
+
+
+def test_tiny_u0_checkpoint_served_over_loopback(tmp_path):
+    """A real checkpoint opened by u0.load_policy, served in a thread, driven by the loop via the client."""
+    from sim_eval.policies import build_policy
+    from sim_eval.testing import tiny_u0_checkpoint
+
+    tiny_u0_checkpoint(tmp_path / "ck")
+    policy = build_policy(str(tmp_path / "ck"))
+    srv, thread, address = _start(policy, max_request_mb=8.0)
+    client = None
+    try:
+        client = PolicyClient(address, timeout_s=30)
+        assert (client.control_mode, client.chunk_size) == ("chunk", 16)
+        rec = run_trial(ToyEnv(), client, TrialJob("ToyPick-A", "grasping", 0, 5), LoopSettings(max_steps=20))
+        assert rec["steps"] == 20 and rec["inferences"] == 2 and rec["mode"] == "chunk"
+    finally:
+        if client is not None:
+            client.close()
+        srv.stop()
+        thread.join(5)
+    assert not thread.is_alive()
