@@ -11,10 +11,19 @@ from usim.tasks import get_task, list_tasks
 from usim.tasks._common import HoldTimer, TrackTimer, WaypointProgress, relocated
 
 PAPER_TASKS = {
-    "grasping": [f"Pick{o}-{s}" for s in ("Factory", "Shallow") for o in ("Blue", "BlueX", "Pipe0", "Pipe1",
-                                                                         "Red", "RedX")],
-    "navigation": ["GotoChargeStation", "GotoWaterTower", "InspectPipe-Pool", "InspectPipe-Sea",
-                   "ScanShip-Ancient", "ScanShip-Modern"],
+    "grasping": [
+        f"Pick{o}-{s}"
+        for s in ("Factory", "Shallow")
+        for o in ("Blue", "BlueX", "Pipe0", "Pipe1", "Red", "RedX")
+    ],
+    "navigation": [
+        "GotoChargeStation",
+        "GotoWaterTower",
+        "InspectPipe-Pool",
+        "InspectPipe-Sea",
+        "ScanShip-Ancient",
+        "ScanShip-Modern",
+    ],
     "transport": ["TransferRed-Shallow"],
     "tracking": ["FollowBoat"],
 }
@@ -278,3 +287,17 @@ def test_follow_boat_losing_view_fails():
     sim.reset(3)
     status = _ride_under_boat(sim, task, task.lost_timeout_s + 2.0, facing_away=True)
     assert status.failure is not None and not status.success
+
+
+@pytest.mark.parametrize("task_id", ["PickBlue-Shallow", "PickBlue-Factory"])
+def test_placed_objects_rest_still(task_id):
+    """Two seconds of real physics: target and distractors stay where the reset put them (no toppling)."""
+    sim, task = world(task_id)
+    for seed in (0, 1):
+        sim.reset(seed)
+        names = [task.object_name, *task.distractors]
+        start = {n: sim.body_pose(f"obj_{n}")[0] for n in names}
+        for _ in range(20):
+            sim.step(np.zeros(13))
+        for n in names:
+            assert np.linalg.norm(sim.body_pose(f"obj_{n}")[0] - start[n]) < 0.01, f"seed {seed}: {n} moved"

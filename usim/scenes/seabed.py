@@ -15,6 +15,10 @@ from usim.scenes.base import register_scene
 
 FLOOR_Z = -5.0
 HALF = 15.0
+# Small boxes chatter and tip on heightfield contacts, so the flat work area carries an invisible
+# collision pad a few millimetres above the (exactly flat) sand there; objects rest on box-box contacts.
+PAD_HALF = 4.5
+PAD_LIFT = 0.003
 
 
 @register_scene()
@@ -29,6 +33,12 @@ class SeabedScene(ProceduralScene):
     sun_direction = (0.3, -0.2, -1.0)
     sun_diffuse = 0.8
 
+    def floor_height(self, x: float, y: float) -> float:
+        """The pad top inside the work area, the sand elsewhere."""
+        if abs(x) <= PAD_HALF and abs(y) <= PAD_HALF:
+            return FLOOR_Z + PAD_LIFT
+        return super().floor_height(x, y)
+
     def build_geometry(self, spec: mujoco.MjSpec) -> None:
         g.noise_texture(spec, "seabed_sand", (0.62, 0.56, 0.42), (0.86, 0.80, 0.64), seed=21, base_cells=8)
         g.noise_texture(spec, "seabed_rock", (0.28, 0.27, 0.25), (0.50, 0.47, 0.42), seed=22, base_cells=5)
@@ -38,10 +48,19 @@ class SeabedScene(ProceduralScene):
         g.material(spec, "m_seabed_coral", None, rgba=(0.85, 0.45, 0.35, 1))
 
         heights = g.terrain_heights(
-            48, 48, HALF, HALF, FLOOR_Z, seed=23, amplitude=0.9, flat_radius=5.0, flat_amplitude=0.03, rim=2.5
+            48, 48, HALF, HALF, FLOOR_Z, seed=23, amplitude=0.9, flat_radius=5.5, flat_amplitude=0.0, rim=2.5
         )
         self.core.terrain = g.add_terrain(spec, "seabed_terrain", heights, HALF, HALF, "m_seabed_sand")
         self.core.surfaces.append(Surface("seabed_centre", (0.0, 0.0), (3.0, 3.0), top_z=None))
+        pad = g.box(
+            spec.worldbody,
+            (0, 0, FLOOR_Z + PAD_LIFT - 0.05),
+            (PAD_HALF, PAD_HALF, 0.05),
+            None,
+            rgba=(0, 0, 0, 0),
+            name="seabed_pad",
+        )
+        pad.group = 4  # never rendered (cameras show groups 0-2)
 
         wb = spec.worldbody
         rng = np.random.default_rng(24)
