@@ -206,16 +206,16 @@ def test_failed_episodes_are_dropped_retried_and_counted(tmp_path, monkeypatch):
     dropped = [r for r in result.records if not r.kept]
     assert dropped and all(r.failure == "expert_failed" for r in dropped)
     rows = _episodes(out)
-    assert rows and all(r["success"] for r in rows)
-    for r in rows:
-        assert r["seed"] % 2 == 1
+    assert rows and all(r["failure"] in (None, "cut_short") for r in rows)  # cut by max_duration_s: kept
+    assert all(r["seed"] % 2 == 1 for r in rows)
+    assert any(r["attempt"] > 0 for r in rows)  # a dropped attempt was retried with a fresh seed
     assert "expert_failed" in (out / "README.md").read_text()
 
     kept = tmp_path / "kept"
     result = _run(kept, "episodes=4", "max_duration_s=0.5", "keep_failures=true")
     rows = _episodes(kept)
-    assert len(rows) == 8 and any(not r["success"] for r in rows)
-    assert all(r["failure"] == "expert_failed" for r in rows if not r["success"])
+    assert len(rows) == 8 and all(r["attempt"] == 0 for r in rows)
+    assert {r["failure"] for r in rows if r["seed"] % 2 == 0} == {"expert_failed"}
 
 
 def test_write_error_leaves_nothing_half_written(tmp_path, monkeypatch):

@@ -61,7 +61,7 @@ def dataset_card(
     for r in kept:
         tasks.setdefault(r.task_id, []).append(r)
     task_lines = [
-        "| Task | Category | Scene | Episodes | Frames | Failed (kept) |",
+        "| Task | Category | Scene | Episodes | Frames | Unsuccessful (kept) |",
         "|---|---|---|---|---|---|",
     ]
     for task_id, rs in tasks.items():

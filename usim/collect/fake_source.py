@@ -18,7 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from usim.collect.features import ACTION_DIM, FPS, STATE_DIM
-from usim.collect.source import EpisodeOutcome, Frame, TaskInfo
+from usim.collect.source import CUT_SHORT, EpisodeOutcome, Frame, TaskInfo
 
 # category -> (mean, std) duration in seconds, the paper's Table II.
 _DURATIONS = {
@@ -77,11 +77,12 @@ class FakeSource:
         rng = np.random.default_rng(seed)
         mean, std = _DURATIONS[info.category]
         duration = float(np.clip(rng.normal(mean, std), 5.0, info.max_duration_s))
-        if max_duration_s is not None:
-            duration = min(duration, max_duration_s)
+        cut = max_duration_s is not None and max_duration_s < duration
+        if cut:
+            duration = max_duration_s
         n = max(1, int(round(duration * FPS)))
         fail_mod = int(os.environ.get("USIM_FAKE_FAIL_SEEDS_MOD", "0"))
-        success = not (fail_mod and seed % fail_mod == 0)
+        failure = "expert_failed" if fail_mod and seed % fail_mod == 0 else (CUT_SHORT if cut else None)
         hue = float(rng.uniform())
         weights = rng.normal(size=(STATE_DIM,)).astype(np.float32)
         instruction = f"{info.category} task {task_id} (variant {int(rng.integers(3))})"
@@ -115,8 +116,8 @@ class FakeSource:
                 }
             )
         return EpisodeOutcome(
-            success=success,
-            failure=None if success else "expert_failed",
+            success=failure is None,
+            failure=failure,
             num_frames=n,
             duration_s=n / FPS,
             path_length=path,

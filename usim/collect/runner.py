@@ -231,7 +231,10 @@ def collect(cfg: CollectConfig, command: str = "") -> CollectResult:
         finished = sum(j in done for j in jobs)
         kept: list[EpisodeRecord] = []
         merged = (work / MERGED_MARKER).exists() and not todo
-        if finished == len(jobs) and cfg.merge and not merged:
+        any_kept = any(r.kept and r.job in set(jobs) for r in records)
+        if finished == len(jobs) and cfg.merge and not merged and not any_kept:
+            print("every attempt was dropped: nothing to merge (see the dropped-attempt counts below)")
+        elif finished == len(jobs) and cfg.merge and not merged:
             with open(work / "merge.lock", "w") as mlock:
                 fcntl.flock(mlock, fcntl.LOCK_EX)
                 if not (work / MERGED_MARKER).exists():
@@ -290,4 +293,4 @@ def main(argv: list[str] | None = None) -> int:
         print(f"write error: {err}", file=sys.stderr)
         return 3
     print(summary(result))
-    return 0
+    return 0 if result.merged or result.done < result.planned else 1

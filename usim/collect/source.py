@@ -13,6 +13,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+CUT_SHORT = "cut_short"  # the failure reason of an episode stopped by the max_duration_s override
+
 Frame = dict[str, Any]
 """One dataset frame in the project's observation format (DESIGN.md): camera images under
 ``observation.images.<ego|wrist|left|right>``, ``observation.state`` (29,), ``action`` (13,),

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from usim.collect.features import FPS
-from usim.collect.source import EpisodeOutcome, Frame, TaskInfo
+from usim.collect.source import CUT_SHORT, EpisodeOutcome, Frame, TaskInfo
 
 _NON_PRESET_MARKERS = ("Test",)  # development tasks (e.g. GotoPoint-TestBasin) stay out of the presets
 
@@ -65,7 +65,7 @@ class UsimSource:
             if terminated or truncated or (limit is not None and n >= limit):
                 break
         success = bool(info.get("success", False))
-        failure = None if success else (info.get("failure") or ("timeout" if truncated else "cut_short"))
+        failure = None if success else (info.get("failure") or ("timeout" if truncated else CUT_SHORT))
         return EpisodeOutcome(
             success=success,
             failure=failure,

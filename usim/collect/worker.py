@@ -14,7 +14,7 @@ from dataclasses import asdict
 
 from usim.collect.config import CollectConfig
 from usim.collect.jobs import EpisodeRecord, Job
-from usim.collect.source import EpisodeSource, TaskInfo, make_source
+from usim.collect.source import CUT_SHORT, EpisodeSource, TaskInfo, make_source
 from usim.collect.writer import SegmentWriter, frame_is_finite, to_dataset_frame
 
 log = logging.getLogger(__name__)
@@ -96,7 +96,10 @@ def run_job(
             emit("frames", count["pending"])
         success = failure is None
         n = count["n"]
-        keep = n > 0 and (success or (cfg.keep_failures and failure != "nonfinite_values"))
+        # An episode cut by the max_duration_s override is a truncated demonstration, not an expert failure:
+        # kept (flagged), never retried. Blown-up physics is never kept.
+        cut = failure == CUT_SHORT
+        keep = n > 0 and (success or cut or (cfg.keep_failures and failure != "nonfinite_values"))
         record = EpisodeRecord(
             task_id=job.task_id,
             index=job.index,

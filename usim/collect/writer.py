@@ -138,10 +138,15 @@ class SegmentWriter:
         self._open_new_name()
 
     def abandon(self) -> None:
-        """After a write error: throw the whole uncommitted segment away, so nothing half-written stays."""
-        if self._ds is not None:
+        """After a write error: throw the whole uncommitted segment away, so nothing half-written stays.
+
+        The dataset is finalised (errors ignored) before the folder goes, so lerobot's ``__del__`` safety net
+        cannot write its metadata back into a deleted folder later.
+        """
+        ds, self._ds = self._ds, None
+        if ds is not None:
             try:
-                self._ds.writer.cancel_pending_videos()
+                ds.finalize()
             except Exception:  # noqa: BLE001 - best effort while already failing
                 pass
         shutil.rmtree(self.segment_path, ignore_errors=True)
