@@ -98,10 +98,15 @@ class TrialWorker:
 _WORKER: TrialWorker | None = None
 
 
-def _init_worker(cfg_dict: dict[str, Any], out: str) -> None:
+def _init_worker(cfg_dict: dict[str, Any], out: str, pool_size: int = 1) -> None:
     global _WORKER
     os.environ.setdefault("MUJOCO_GL", "egl")
-    _WORKER = TrialWorker(EvalConfig(**cfg_dict), Path(out))
+    cfg = EvalConfig(**cfg_dict)
+    if pool_size > 1 and Path(cfg.policy).is_dir():  # N workers x all-core torch would oversubscribe
+        import torch
+
+        torch.set_num_threads(max(1, (os.cpu_count() or 1) // pool_size))
+    _WORKER = TrialWorker(cfg, Path(out))
 
 
 def _run_job(job: TrialJob) -> dict[str, Any]:
@@ -129,7 +134,8 @@ def _execute(todo: list[TrialJob], cfg: EvalConfig, out: Path) -> Iterator[dict[
             _WORKER.close_env()
         return
     ctx = mp.get_context("spawn")
-    with ctx.Pool(cfg.workers, initializer=_init_worker, initargs=(asdict(cfg), str(out))) as pool:
+    init_args = (asdict(cfg), str(out), cfg.workers)
+    with ctx.Pool(cfg.workers, initializer=_init_worker, initargs=init_args) as pool:
         yield from pool.imap_unordered(_run_job, todo, chunksize=1)
 
 
