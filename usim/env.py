@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from usim.physics.hydro import CurrentParams
 from usim.robot.frames import quat_to_mat
 from usim.sensors.layout import ACTION_DIM, STATE_DIM
 from usim.sim import SimConfig, Simulator, relative_pose
@@ -46,6 +47,7 @@ class UsimEnv(gym.Env):
         hydro_every: int = 1,
         underwater_optics: bool = True,
         build_seed: int = 0,
+        current: CurrentParams | None = None,
     ):
         task = task_id if isinstance(task_id, Task) else get_task(task_id)()
         if render_mode not in (None, "rgb_array"):
@@ -62,6 +64,7 @@ class UsimEnv(gym.Env):
             hydro_every=hydro_every,
             underwater_optics=underwater_optics,
             build_seed=build_seed,
+            current=current,
         )
         self.sim = Simulator(task.scene, task=task, robot=task.robot, config=cfg)
         self.control_dt = self.sim.control_dt

@@ -1,8 +1,8 @@
 """GotoPoint-TestBasin: swim to a marked point in the test basin (navigation, stereo robot).
 
 The goal is a visible orange buoy-like marker (a mocap body, visual only), placed 3–6 m ahead within ±23°
-of the start heading, so it is in the stereo cameras' view at the start (DESIGN: solvable from what the
-policy sees). Success: the vehicle's centre within 0.5 m of the marker centre.
+of the start heading and re-drawn until both stereo cameras see it unoccluded at the start (DESIGN:
+solvable from what the policy sees). Success: the vehicle's centre within 0.5 m of the marker centre.
 """
 
 from __future__ import annotations
@@ -44,10 +44,15 @@ class GotoPointTestBasin(Task):
         start = np.array([rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(floor + 1.5, floor + 3.5)])
         yaw = rng.uniform(-np.pi, np.pi)
         sim.set_robot_pose(start, yaw=yaw)
-        dist, bearing = rng.uniform(3.0, 6.0), yaw + rng.uniform(-0.4, 0.4)
-        goal = start + np.array([dist * np.cos(bearing), dist * np.sin(bearing), rng.uniform(-0.8, 0.8)])
-        goal[2] = np.clip(goal[2], floor + 1.0, -1.0)
-        sim.set_body_pose(GOAL_BODY, goal)
+        for _ in range(50):  # the marker must be visible (not behind a pillar) from the start
+            dist, bearing = rng.uniform(3.0, 6.0), yaw + rng.uniform(-0.4, 0.4)
+            goal = start + np.array([dist * np.cos(bearing), dist * np.sin(bearing), rng.uniform(-0.8, 0.8)])
+            goal[2] = np.clip(goal[2], floor + 1.0, -1.0)
+            sim.set_body_pose(GOAL_BODY, goal)
+            if sim.in_view(goal, "left", ignore_body=GOAL_BODY) and sim.in_view(
+                goal, "right", ignore_body=GOAL_BODY
+            ):
+                break
 
     def target_world(self, sim) -> tuple[np.ndarray, np.ndarray]:
         pos, _ = sim.body_pose(GOAL_BODY)
