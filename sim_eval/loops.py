@@ -7,7 +7,8 @@
   the previous action (OpenVLA). Observations exist only at control steps, so an inference starts at the
   first step at which the policy is free, and its action is applied from the first step at or after
   start + latency; latency is the inference's measured wall-clock time unless ``latency_ms`` fixes it.
-  Latency 0 makes ``async`` identical to ``receding``. The simulator never waits for the policy.
+  Latency 0 makes ``async`` identical to ``receding``. The simulator never waits for the policy. Until
+the first result lands the robot holds still (``initial_action``).
 
 ``chunk`` and ``receding`` pause simulated time during inference, as the paper's synchronous loops do.
 """
@@ -65,12 +66,22 @@ def resolve_mode(policy: Any, requested: str) -> str:
     return mode
 
 
-def initial_action(env: Any) -> np.ndarray:
-    """What the robot applies before the first async inference lands: the env's hold command if it has one."""
-    hold = getattr(env.unwrapped, "hold_action", None)
+def initial_action(env: Any, obs: dict) -> np.ndarray:
+    """What the robot applies before the first async inference lands: hold still.
+
+    Thrusters off and, on USIM, the arm's joint targets at the joints' observed positions (state[0:5]), so
+    the arm does not swing to mid-range while the first inference is in flight. An env may provide its own
+    ``hold_action()``.
+    """
+    base = env.unwrapped
+    hold = getattr(base, "hold_action", None)
     if callable(hold):
         return np.asarray(hold(), np.float32)
-    return np.zeros(ACTION_DIM, np.float32)
+    action = np.zeros(ACTION_DIM, np.float32)
+    to_action = getattr(getattr(base, "sim", None), "joint_targets_to_action", None)
+    if callable(to_action) and "observation.state" in obs:
+        action[:5] = to_action(np.asarray(obs["observation.state"], np.float64)[:5])
+    return action
 
 
 def instrument_env(env: Any) -> None:
@@ -154,7 +165,7 @@ def run_trial(
     fixed_latency = settings.latency_ms / 1000.0 if settings.latency_ms >= 0 else None
 
     queue: list[np.ndarray] = []
-    current = initial_action(env)
+    current = initial_action(env, obs)
     pending: tuple[int, np.ndarray] | None = None  # async: (first step it applies at, action)
     latencies: list[float] = []
     distances: list[float] = [float(info.get("distance_to_target", float("nan")))]
