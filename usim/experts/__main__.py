@@ -43,9 +43,9 @@ def parse_args(argv: list[str]) -> dict[str, str]:
 def resolve_tasks(spec: str) -> list[str]:
     from usim.experts import task_ids
 
-    valid = task_ids()
     if spec == "all":
-        return valid
+        return task_ids()
+    valid = task_ids(include_dev=True)
     chosen = [t for t in spec.split(",") if t]
     bad = [t for t in chosen if t not in valid]
     if bad:

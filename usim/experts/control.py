@@ -149,8 +149,8 @@ class VelocityGains:
 
     k_lin: tuple[float, float, float] = (2.0, 2.0, 2.0)
     k_yaw: float = 3.0
-    k_att_p: float = 30.0
-    k_att_d: float = 8.0
+    k_att_p: float = 10.0
+    k_att_d: float = 2.5
 
 
 def velocity_wrench(

@@ -72,6 +72,7 @@ class GraspExpert(Expert):
         self.jaws_open = True
         self.depth_offset = self.hover_m
         self.attempts = 0
+        self.settle_s = 0.0
         self.lift_z = None
         self.hold_goal = None
         self._site_offset = self.ik.site_position(self.sim.data.qpos, READY_Q)
@@ -142,11 +143,20 @@ class GraspExpert(Expert):
             self.depth_offset = max(0.0, self.depth_offset - self.descend_speed * self.dt)
             self._solve_arm(plan.point + [0.0, 0.0, self.depth_offset])
             site = self.sim.grasp_point()
-            timeout = self.hover_m / self.descend_speed + 3.0
-            if (
-                self.depth_offset <= 0.0 and np.linalg.norm(site - plan.point) < 0.02
-            ) or self.phase_s > timeout:
-                self._goto("close")
+            err = site - plan.point
+            if self.depth_offset <= 0.0:
+                self.settle_s += self.dt
+                still = (
+                    np.linalg.norm(v) < 0.03
+                    and np.max(np.abs(self.sim.joint_positions()[:3] - self.q_arm)) < 0.03
+                )
+                centred = still and np.linalg.norm(err[:2]) < 0.01 and abs(err[2]) < 0.015
+                if centred or (self.settle_s > 3.0 and np.linalg.norm(err) < 0.025):
+                    self._goto("close")
+                elif self.settle_s > 3.0:
+                    self._retry()
+            else:
+                self.settle_s = 0.0
         elif self.phase == "close":
             self.jaws_open = False
             if self.phase_s > 1.2:

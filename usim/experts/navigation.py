@@ -13,6 +13,7 @@ from usim.experts.base import NO_SHIFT, Expert, GoalShift
 from usim.experts.control import LOSGuidance, wrap_angle, yaw_of
 from usim.experts.task_view import TaskView
 
+LOOK_BLEND_RAD = 0.8  # how far (rad) a survey turns from its path toward the structure
 SEARCH_YAW_RATE = 0.45  # rad/s, turning left in place while the goal is not in view
 
 
@@ -69,16 +70,28 @@ class PathExpert(Expert):
         a[:5] = self.view.arm_stow()
         pos, R, _, _ = self._state
         look = self.view.look_at()
-        aim = self.aim
         last = self.index >= len(self.waypoints) - 1
-        if look is None:
-            v, r = self.goto_setpoints(
-                aim, None, shift, cruise=self.cruise, face_goal_beyond=0.3 if last else 0.0
-            )
-        else:
-            d = look + shift.offset[:3] - pos
-            want = float(np.arctan2(d[1], d[0])) + shift.yaw
-            v, _ = self.goto_setpoints(aim, None, shift, cruise=self.cruise, face_goal_beyond=1e9)
+        v, r = self.goto_setpoints(
+            self.aim, None, shift, cruise=self.cruise, face_goal_beyond=0.3 if last else 0.0
+        )
+        if look is not None:
+            # Turn part-way toward the structure being surveyed so it stays in the forward cameras.
+            d_path = self.aim + shift.offset - pos
+            path_heading = float(np.arctan2(d_path[1], d_path[0]))
+            d = look - pos
+            toward = float(wrap_angle(np.arctan2(d[1], d[0]) - path_heading))
+            want = path_heading + float(np.clip(toward, -LOOK_BLEND_RAD, LOOK_BLEND_RAD)) + shift.yaw
             r = float(np.clip(1.2 * wrap_angle(want - yaw_of(R)), -0.6, 0.6))
+            v_w = self.goto_world_velocity(self.aim, shift)
+            v = R.T @ v_w
         a[5:] = self.thrusters(v, r)
         return a
+
+    def goto_world_velocity(self, aim: np.ndarray, shift: GoalShift) -> np.ndarray:
+        pos = self._state[0]
+        d = aim + shift.offset - pos
+        v = np.zeros(3)
+        n = float(np.linalg.norm(d[:2]))
+        v[:2] = d[:2] / max(n, 1e-6) * min(self.cruise, 0.6 * n)
+        v[2] = float(np.clip(0.9 * d[2], -0.4, 0.4))
+        return v

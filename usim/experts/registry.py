@@ -59,8 +59,16 @@ def make_expert(env, noise: bool = True, seed: int = 0, **kwargs) -> Expert:
     return expert_class_for(task)(env, noise=noise, seed=seed, **kwargs)
 
 
-def task_ids() -> list[str]:
-    """Every registered task id (the report's ``tasks=all``)."""
-    from usim.tasks.base import list_tasks
+NON_PAPER_MARKERS = ("Test",)  # development tasks (GotoPoint-TestBasin) are not among the paper's twenty
 
-    return list_tasks()
+
+def task_ids(include_dev: bool = False) -> list[str]:
+    """The paper's task ids (the report's ``tasks=all``); ``include_dev`` adds development tasks."""
+    from usim.tasks.base import get_task, list_tasks
+
+    out = []
+    for tid in list_tasks():
+        paper = getattr(get_task(tid), "paper", not any(m in tid for m in NON_PAPER_MARKERS))
+        if paper or include_dev:
+            out.append(tid)
+    return out

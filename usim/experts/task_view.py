@@ -60,7 +60,7 @@ class TaskView:
         return w
 
     def look_at(self) -> np.ndarray | None:
-        p = self.get("look_at", "look_at_point", "inspect_center", "center")
+        p = self.get("look_at", "look_at_point", "inspect_center", "center", "_look")
         return None if p is None else np.asarray(p, float).reshape(3)
 
     def in_view(self, point: np.ndarray, camera: str | None = None) -> bool:
