@@ -1,0 +1,45 @@
+"""usim.collect on the real simulator and expert (short episodes of the core's GotoPoint-TestBasin task)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+usim = pytest.importorskip("usim")
+experts = pytest.importorskip("usim.experts")
+if not hasattr(experts, "make_expert"):
+    pytest.skip("usim.experts.make_expert is not available yet", allow_module_level=True)
+
+from usim.collect import collect, parse_overrides  # noqa: E402
+
+TASK = "GotoPoint-TestBasin"
+
+
+def test_real_episode_is_recorded_and_replays_from_its_seed(tmp_path):
+    import pandas as pd
+
+    out = tmp_path / "ds"
+    args = ["preset=usim_mini", f"tasks=[{TASK}]", "episodes=1", "max_duration_s=2.0", "image_size=48"]
+    result = collect(parse_overrides([*args, f"out={out}", "progress=false"]))
+    assert result.merged and len(result.kept) == 1
+    row = json.loads((out / "meta" / "usim_episodes.jsonl").read_text().splitlines()[0])
+    assert row["task_id"] == TASK and row["robot"] == "stereo" and row["num_frames"] == 20
+    assert row["failure"] in (None, "cut_short") and row["shortest_path_length"] > 0
+
+    data = pd.read_parquet(next((out / "data").rglob("*.parquet")))
+    states = np.stack(data["observation.state"].to_numpy())
+    executed = np.stack(data["action_executed"].to_numpy())
+    targets = np.stack(data["observation.target_pose"].to_numpy())
+    assert states.shape == (20, 29) and executed.shape == (20, 13) and np.abs(executed).max() <= 1.0
+
+    # Frame t = observation at t + the command applied from t: replaying action_executed from the seed
+    # in a fresh env reproduces the recorded states and CAP targets.
+    env = usim.make(TASK, image_size=48, render_mode=None, cameras=False)
+    obs, info = env.reset(seed=row["seed"])
+    for t in range(20):
+        np.testing.assert_allclose(obs["observation.state"], states[t], atol=1e-4, err_msg=f"state at {t}")
+        np.testing.assert_allclose(info["target_pose"], targets[t], atol=1e-4, err_msg=f"target at {t}")
+        obs, _, _, _, info = env.step(executed[t])
+    env.close()
