@@ -18,11 +18,13 @@ RGB = tuple[float, float, float]
 # Beam attenuation c (1/m, R G B) from REFERENCE §6 (Stonefish's Jerlov types), with a back-scatter
 # (veiling light) colour fitting each: clear ocean water scatters deep blue, coastal water blue-green,
 # turbid water green, very turbid (harbour, river mouth) water a brownish green where red survives best.
+# Magnitudes are about 0.3-0.4 of a white surface under the same light (the veiling light of real
+# footage sits well below sunlit sand), which keeps mid-range objects legible against the water.
 JERLOV_TYPES: dict[str, dict[str, RGB]] = {
-    "I": {"attenuation": (0.46, 0.064, 0.022), "backscatter": (0.05, 0.28, 0.48)},
-    "coastal": {"attenuation": (0.71, 0.42, 0.55), "backscatter": (0.09, 0.34, 0.38)},
-    "turbid": {"attenuation": (0.89, 0.67, 0.96), "backscatter": (0.16, 0.38, 0.30)},
-    "very_turbid": {"attenuation": (2.79, 3.47, 5.62), "backscatter": (0.30, 0.33, 0.20)},
+    "I": {"attenuation": (0.46, 0.064, 0.022), "backscatter": (0.04, 0.21, 0.36)},
+    "coastal": {"attenuation": (0.71, 0.42, 0.55), "backscatter": (0.07, 0.26, 0.28)},
+    "turbid": {"attenuation": (0.89, 0.67, 0.96), "backscatter": (0.12, 0.29, 0.22)},
+    "very_turbid": {"attenuation": (2.79, 3.47, 5.62), "backscatter": (0.26, 0.28, 0.17)},
 }
 # Diffuse attenuation of down-welling sunlight is smaller than the beam attenuation (forward scattering
 # keeps light travelling down); Kd ~ 0.3 c is a coarse, type-independent ratio.
@@ -73,7 +75,7 @@ class WaterParams:
     light_backscatter: float = 0.15  # share of lamp light scattered back into the camera (veiling glare)
     marine_snow: float = 0.0  # bright specks per 1000 pixels (0 = off)
     noise_std: float = 0.0  # additive sensor noise std (0-1 units), amplified by the exposure gain
-    auto_exposure: float = 0.5  # 0 = physical brightness; 1 = meter every image to exposure_target
+    auto_exposure: float = 0.75  # 0 = physical brightness; 1 = meter every image to exposure_target
     exposure_target: float = 0.35  # mean luminance auto-exposure aims for
     kind: str = "coastal"  # the Jerlov type this was made from (for logs and dataset cards)
 
