@@ -35,7 +35,7 @@ DT = 0.1  # control period, s (10 Hz)
 @dataclass
 class LoopSettings:
     mode: str = "auto"
-    execute_steps: int = 0  # chunk mode; 0 = policy.chunk_size
+    execute_steps: int = 0  # chunk mode; 0 = policy.n_action_steps if it has one, else policy.chunk_size
     latency_ms: float = -1.0  # async mode; < 0 = measured
     max_steps: int = 0  # 0 = until the env terminates or truncates
     dt: float = DT
@@ -161,7 +161,9 @@ def run_trial(
     if isinstance(policy, BuiltinPolicy):
         policy.begin_trial(env, obs, info, job.seed)
     infer = _Inference(policy, timers)
-    n_exec = settings.execute_steps or int(getattr(policy, "chunk_size", 16))
+    n_exec = settings.execute_steps or int(
+        getattr(policy, "n_action_steps", getattr(policy, "chunk_size", 16))
+    )
     fixed_latency = settings.latency_ms / 1000.0 if settings.latency_ms >= 0 else None
 
     queue: list[np.ndarray] = []

@@ -11,6 +11,7 @@ from sim_eval.runner import run_eval
 from sim_eval.testing import toy_catalogue
 
 TOY = ["task_source=sim_eval.testing:toy_catalogue", "env_factory=sim_eval.testing:make_toy_env"]
+TOY_EXPERT = "expert_factory=sim_eval.testing:make_toy_expert"
 
 
 def _cfg(tmp_path, *extra):
@@ -130,3 +131,20 @@ def test_parallel_spawn_workers_match_serial(tmp_path):
         assert (ra["seed"], ra["steps"], ra["path_length"]) == (rb["seed"], rb["steps"], rb["path_length"])
     assert dump_json(serial["by_task"]) == dump_json(par["by_task"])
     assert (tmp_path / "p" / "videos" / "ToyGoto-A_trial000.mp4").stat().st_size > 0
+
+
+def test_plot_compares_several_result_folders(tmp_path):
+    from sim_eval.plot import main as plot_main
+
+    run_eval(_cfg(tmp_path, "policy=random", "trials=2", f"out={tmp_path / 'a'}"), log=_quiet)
+    run_eval(_cfg(tmp_path, TOY_EXPERT, "policy=expert", "trials=2", f"out={tmp_path / 'b'}"), log=_quiet)
+    out = tmp_path / "cmp" / "sr.png"
+    assert plot_main([str(tmp_path / "a"), str(tmp_path / "b"), f"out={out}", "labels=Random,Expert"]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    md = out.with_suffix(".md").read_text()
+    assert "| Random | 0.0% (0/8) [0.0, 32.4] |" in md  # Wilson upper of 0/8: z²/(8+z²) = 0.324
+    assert "| Expert | 100.0% (8/8) [67.6, 100.0] |" in md
+    with pytest.raises(ConfigError, match="labels"):
+        plot_main([str(tmp_path / "a"), "labels=x,y"])
+    with pytest.raises(ConfigError, match="not a sim_eval results folder"):
+        plot_main([str(tmp_path)])
