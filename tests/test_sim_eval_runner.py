@@ -148,3 +148,43 @@ def test_plot_compares_several_result_folders(tmp_path):
         plot_main([str(tmp_path / "a"), "labels=x,y"])
     with pytest.raises(ConfigError, match="not a sim_eval results folder"):
         plot_main([str(tmp_path)])
+
+
+def test_interrupted_run_resumes_without_rerunning(tmp_path, monkeypatch):
+    import sim_eval.runner as runner
+    from sim_eval.policies import RandomPolicy
+
+    calls = []
+
+    class Interrupting(RandomPolicy):
+        def begin_trial(self, env, obs, info, seed):
+            calls.append(seed)
+            if len(calls) == 3:
+                raise KeyboardInterrupt  # Ctrl-C during the third trial
+            super().begin_trial(env, obs, info, seed)
+
+    monkeypatch.setattr(runner, "build_policy", lambda spec, **kw: Interrupting())
+    cfg = _cfg(tmp_path, "policy=random", "trials=2", "tasks=ToyGoto-A,ToyPick-A")
+    with pytest.raises(KeyboardInterrupt):
+        run_eval(cfg, log=_quiet)
+    done = read_trials(tmp_path / "run" / "trials.jsonl")
+    assert len(done) == 2
+    monkeypatch.setattr(runner, "build_policy", lambda spec, **kw: RandomPolicy())
+    s = run_eval(cfg, log=_quiet)
+    assert s["run"]["new_trials"] == 2 and s["overall"]["n"] == 4
+    after = read_trials(tmp_path / "run" / "trials.jsonl")
+    assert after[:2] == done and len({(r["task_id"], r["trial"]) for r in after}) == 4
+
+
+def test_cli_reports_bad_options_clearly():
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "sim_eval", "policy=random", "tasks=NoSuchTask", *TOY],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    assert "unknown task(s) NoSuchTask" in proc.stderr and "ToyGoto-A" in proc.stderr
