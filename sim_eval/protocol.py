@@ -108,8 +108,9 @@ def select_tasks(spec: str, catalogue: Sequence[TaskSpec]) -> list[TaskSpec]:
     ids = [s.strip() for s in spec.split(",") if s.strip()]
     unknown = [i for i in ids if i not in by_id]
     if unknown or not ids:
+        names = ", ".join(unknown) if unknown else repr(spec)
         raise ConfigError(
-            f"unknown task(s) {', '.join(unknown) or spec!r}; valid: all, registered, "
+            f"unknown task(s) {names}; valid: all, registered, "
             f"{', '.join(CATEGORIES)}, or ids: {', '.join(by_id)}"
         )
     return [by_id[i] for i in dict.fromkeys(ids)]
