@@ -148,6 +148,17 @@ def test_two_renderers_in_one_process_alternate(world, renderer):
     np.testing.assert_array_equal(first, again)
 
 
+def test_orthographic_camera_rejected():
+    xml = '<mujoco><worldbody><camera name="o" projection="orthographic" fovy="2"/></worldbody></mujoco>'
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    with pytest.raises(ValueError, match="orthographic"):
+        in_view(model, data, "o", (0, 0, -1), 32, 32)
+    with CameraRenderer(model, 32, 32) as r, pytest.raises(ValueError, match="orthographic"):
+        r.render_raw(data, "o")
+
+
 def test_unknown_camera_lists_cameras(world, renderer):
     with pytest.raises(ValueError, match="down.*wide"):
         renderer.render(world[1], ["nope"], None, None)

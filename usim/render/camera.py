@@ -48,6 +48,9 @@ def camera_frustum(model: mujoco.MjModel, cid: int, width: int, height: int) -> 
     `sensorsize`, `focal`/`focalpixel`, `principal`): fixed by the sensor, whatever the image aspect
     (checked against a render in the tests).
     """
+    if int(model.cam_projection[cid]) != 0:
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, cid)
+        raise ValueError(f"camera {name!r} is orthographic; usim.render supports perspective cameras only")
     sx, sy = model.cam_sensorsize[cid]
     if sy > 0:
         fx, fy, px, py = model.cam_intrinsic[cid]
@@ -215,6 +218,10 @@ class CameraRenderer:
         if self._ctx is None:
             raise RuntimeError("CameraRenderer is closed")
         cid = camera_id(self.model, camera_name)
+        if self.model.cam_projection[cid] != 0:
+            raise ValueError(
+                f"camera {camera_name!r} is orthographic; only perspective cameras are supported"
+            )
         self._gl.make_current()
         self._cam.fixedcamid = cid
         mujoco.mjv_updateScene(

@@ -1,11 +1,11 @@
 """Underwater image formation on top of a rendered RGB + depth pair (pure numpy, vectorised, float32).
 
-Per channel k (REFERENCE §6, the revised Jaffe-McGlamery / Akkaynak-Treibitz simplification):
+Per channel k (REFERENCE §6; the usual simplified Jaffe-McGlamery model without forward scatter):
 
     I_k = J_k * E_k * T_k  +  B_k * S_k * (1 - T_k),      T_k = exp(-c_k * d)
 
 J is the rendered colour (albedo under surface light), d the range along the pixel's ray (m), E the
-illumination reaching the object (sunlight faded with the camera's depth, plus the vehicle lamps), B the
+illumination reaching the object (sunlight faded with the object's depth, plus the vehicle lamps), B the
 back-scatter colour and S the illumination of the water column (sunlight, plus lamp glare). Pixels
 without geometry (depth at the far plane) see pure back-scatter B * S. A metered auto-exposure gain
 then scales the image (as a camera adapts to dim water), and marine snow and sensor noise are added.
@@ -105,8 +105,9 @@ def apply_underwater_optics(
     ray_factor / cos_off_axis: per-pixel geometry from `pixel_rays` (the renderer passes them); without
         them the depth is taken as the range and the lamp as uniform over the image.
     view_up: H x W world-up component of each pixel's unit ray (`CameraRenderer` passes it). With it,
-        sunlight on an object fades with the object's own depth (z_cam + d * up) rather than the
-        camera's, and the water looks brighter towards the surface than towards the seabed
+        sunlight on an object fades with the object's own depth below the surface (camera_depth_m -
+        d * up) rather than the camera's, and the water looks brighter towards the surface than towards
+        the seabed
         (S scaled by 1 + backscatter_up_gain * up).
     """
     as_uint8 = rgb_float.dtype == np.uint8
