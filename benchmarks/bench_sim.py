@@ -2,10 +2,11 @@
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_sim.py [--task GotoPoint-TestBasin] [--repeats 5]
 
-Rows: raw ``mj_step`` (no hydrodynamics, the floor), ``Simulator.step`` with the Fossen wrench every physics
-step (default) and every 2nd/4th step, then ``UsimEnv.step`` without cameras, with two 128² cameras raw,
-and with two 128² cameras + underwater optics (the collection setting). Each figure is the median of
-``--repeats`` runs; the machine's load matters, so compare rows of one run.
+Rows: raw ``mj_step`` (no hydrodynamics: the floor), ``Simulator.step`` with the Fossen wrench every physics
+step (default) and every 2nd/4th step, then ``UsimEnv.step`` without cameras, with two 128² cameras raw, and
+with two 128² cameras + underwater optics (the collection setting). The rows are measured interleaved
+(round robin, ``--repeats`` rounds) and each figure is the median over rounds, so a load change on a shared
+machine hits all rows alike; compare rows of one run.
 """
 
 from __future__ import annotations
@@ -24,51 +25,41 @@ import usim  # noqa: E402
 from usim.sim import SimConfig, Simulator  # noqa: E402
 
 
-def _median_rate(fn, n: int, repeats: int) -> float:
-    rates = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn(n)
-        rates.append(n / (time.perf_counter() - t))
-    return statistics.median(rates)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default="GotoPoint-TestBasin")
     ap.add_argument("--robot", default="arm", choices=["arm", "stereo"])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--control-steps", type=int, default=50)
+    ap.add_argument("--control-steps", type=int, default=40)
     ap.add_argument("--image-size", type=int, default=128)
     args = ap.parse_args()
     task_cls = usim.get_task(args.task)
-    rows: list[tuple[str, float, float]] = []  # (name, steps/s, real-time factor)
     rng = np.random.default_rng(0)
-    actions = np.clip(rng.normal(0, 0.4, size=(args.control_steps, 13)), -1, 1)
+    actions = np.clip(rng.normal(0, 0.4, size=(args.control_steps, 13)), -1, 1).astype(np.float32)
+    n = args.control_steps
 
-    sim = Simulator(task_cls.scene, robot=args.robot)
-    m, d = sim.model, sim.data
-    dt = m.opt.timestep
-    n_phys = args.control_steps * sim.n_substeps
+    # name -> (callable running n control steps, physics steps per control step or None for env rows, dt)
+    rows: dict[str, tuple] = {}
+    base = Simulator(task_cls.scene, robot=args.robot)
+    m, d = base.model, base.data
 
-    def raw(n):
-        for _ in range(n):
+    def raw():
+        for _ in range(n * base.n_substeps):
             mujoco.mj_step(m, d)
 
-    r = _median_rate(raw, n_phys, args.repeats)
-    rows.append(("mj_step only (no hydrodynamics)", r, r * dt))
+    rows["mj_step only (no hydrodynamics)"] = (raw, base.n_substeps, base.control_dt)
+    sims = []
     for every in (1, 2, 4):
         s = Simulator(task_cls.scene, robot=args.robot, config=SimConfig(hydro_every=every))
+        sims.append(s)
 
-        def run(n, s=s):
+        def run(s=s):
             s.reset(0)
             for k in range(n):
-                s.step(actions[k % len(actions)])
+                s.step(actions[k])
 
-        r = _median_rate(run, args.control_steps, args.repeats) * s.n_substeps
-        rows.append((f"Simulator.step, Fossen every {every} physics step(s)", r, r * dt))
-        s.close()
-
+        rows[f"Simulator.step, Fossen every {every} physics step(s)"] = (run, s.n_substeps, s.control_dt)
+    envs = []
     for label, kw in [
         ("UsimEnv.step, no cameras", dict(cameras=False)),
         (f"UsimEnv.step, 2 cameras {args.image_size}² raw", dict(underwater_optics=False)),
@@ -76,26 +67,37 @@ def main() -> None:
     ]:
         env = usim.make(args.task, image_size=args.image_size, **kw)
         env.reset(seed=0)
+        env.step(actions[0])  # warm the GL context
+        envs.append(env)
 
-        def run_env(n, env=env):
+        def run_env(env=env):
             for k in range(n):
-                _, _, term, trunc, _ = env.step(actions[k % len(actions)].astype(np.float32))
+                _, _, term, trunc, _ = env.step(actions[k])
                 if term or trunc:
                     env.reset(seed=k)
 
-        env.step(actions[0].astype(np.float32))  # warm the GL context
-        r = _median_rate(run_env, args.control_steps, args.repeats)
-        rows.append((label, r, r * env.control_dt))
-        env.close()
+        rows[label] = (run_env, None, env.control_dt)
 
+    rates: dict[str, list[float]] = {k: [] for k in rows}
+    for _ in range(args.repeats):
+        for name, (fn, sub, _) in rows.items():
+            t = time.perf_counter()
+            fn()
+            rates[name].append(n * (sub or 1) / (time.perf_counter() - t))
     print(
-        f"task {args.task} (scene {task_cls.scene}), robot {args.robot} for the physics rows; "
-        f"physics {1 / dt:.0f} Hz, control {1 / sim.control_dt:.0f} Hz; median of {args.repeats}"
+        f"task {args.task} (scene {task_cls.scene}); physics rows: robot {args.robot}, "
+        f"{1 / m.opt.timestep:.0f} Hz physics, {1 / base.control_dt:.0f} Hz control; "
+        f"median of {args.repeats} interleaved rounds of {n} control steps; load avg {os.getloadavg()[0]:.1f}"
     )
     print(f"{'what':58s} {'steps/s':>10s} {'x real time':>12s}")
-    for name, rate, rtf in rows:
-        unit = "phys" if not name.startswith("UsimEnv") else "env"
-        print(f"{name:58s} {rate:10.0f} {rtf:12.1f}   ({unit} steps)")
+    for name, (_, sub, cdt) in rows.items():
+        r = statistics.median(rates[name])
+        rtf = r * (m.opt.timestep if sub else cdt)
+        print(f"{name:58s} {r:10.0f} {rtf:12.1f}   ({'physics' if sub else 'env'} steps)")
+    for e in envs:
+        e.close()
+    for s in (base, *sims):
+        s.close()
 
 
 if __name__ == "__main__":

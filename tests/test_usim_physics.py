@@ -154,3 +154,34 @@ def test_hydrodynamic_wrench_matches_the_fossen_formula():
         assert np.allclose(sim.data.xfrc_applied[hy.bid], want, atol=1e-9)
         arm = (R * R) @ hy.ma[:3] * f
         assert np.allclose(sim.model.dof_armature[:3], hy.base_armature[:3] + arm)
+
+
+def test_added_mass_slows_the_initial_acceleration():
+    """From rest, a thrust F accelerates the vehicle at F / (m + m_added) per axis — the added mass acts."""
+    sim = _sim("stereo")
+    sim.set_robot_pose([0.0, 0.0, -3.0])
+    hull = sim.robot_params.hull
+    m = sim.hydro.robot_mass
+    for axis, wrench in ((0, [40.0, 0, 0, 0, 0, 0]), (2, [0, 0, 40.0, 0, 0, 0])):
+        f = sim.allocator.thrusts(wrench)
+        sim.data.qvel[:] = 0.0
+        sim.data.act[sim._ids.thrusters] = f  # thrusters already spun up
+        sim.data.ctrl[sim._ids.thrusters] = f
+        sim.hydro.apply(sim.data, [0.0, 0.0, 0.0])
+        mujoco.mj_forward(sim.model, sim.data)
+        net = wrench[axis] + (hull.net_buoyancy_n if axis == 2 else 0.0)
+        want = net / (m + hull.added_mass[axis])
+        got = sim.data.qacc[axis]
+        print(f"axis {'xyz'[axis]}: acceleration {got:.4f} m/s² vs F/(m+m_a) {want:.4f} (F/m {net / m:.4f})")
+        assert got == pytest.approx(want, rel=0.02)
+
+
+def test_thrusters_spin_up_with_a_first_order_lag():
+    sim = _sim("stereo")
+    sim.set_robot_pose([0.0, 0.0, -3.0])
+    a = _action(sim, np.ones(8))
+    sim.step(a)  # 0.1 s = one time constant
+    frac = sim.data.act[sim._ids.thrusters] / sim.data.ctrl[sim._ids.thrusters]
+    tau = sim.robot_params.t200.time_constant_s
+    print(f"thrust after 0.1 s: {frac.mean():.3f} of the command (1 - e^-1 = {1 - np.exp(-0.1 / tau):.3f})")
+    assert np.allclose(frac, 1 - np.exp(-0.1 / tau), atol=0.01)
