@@ -301,3 +301,22 @@ def test_placed_objects_rest_still(task_id):
             sim.step(np.zeros(13))
         for n in names:
             assert np.linalg.norm(sim.body_pose(f"obj_{n}")[0] - start[n]) < 0.01, f"seed {seed}: {n} moved"
+
+
+def test_transport_basket_visible_at_start():
+    sim, task = world("TransferRed-Shallow")
+    for seed in range(5):
+        sim.reset(seed)
+        assert task.goal_visible, f"seed {seed}: the basket is not in the ego view at the start"
+        d = np.linalg.norm((task.goal - task.rest_pos)[:2])
+        assert task.basket_distance[0] - 1e-6 <= d <= task.basket_distance[1] + 1e-6
+
+
+def test_boat_course_stays_in_the_sea():
+    from usim.tasks.tracking import BoatCourse
+
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        course = BoatCourse(rng, rng.uniform(-10, 10, size=2), rng.uniform(-np.pi, np.pi), 185.0)
+        assert np.hypot(course.x, course.y).max() < 55.0
+        assert np.abs(np.diff(course.yaw) / 0.1).max() < 0.12  # smooth: a gentle helm

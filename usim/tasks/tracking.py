@@ -25,11 +25,17 @@ from usim.tasks.base import TaskStatus, register_task
 if TYPE_CHECKING:
     from usim.sim import Simulator
 
-COURSE_DT = 0.05  # s, resolution of the precomputed course
+COURSE_DT = 0.1  # s, resolution of the precomputed course (the control step)
 
 
 class BoatCourse:
-    """A smooth random boat course: ``pose(t) -> (x, y, yaw)``, piecewise-linear over a fine time grid."""
+    """A smooth random boat course: ``pose(t) -> (x, y, yaw)``, piecewise-linear over a fine time grid.
+
+    Yaw rate = a steady turn + slow weaving (two sines) + a homing term that turns the boat back once it is
+    more than ``home_radius`` from the scene centre, so it never leaves the modelled sea."""
+
+    home_radius = 25.0
+    max_home_rate = 0.06  # rad/s
 
     def __init__(self, rng: np.random.Generator, start_xy, start_yaw: float, duration_s: float):
         n = int(np.ceil(duration_s / COURSE_DT)) + 2
@@ -39,16 +45,22 @@ class BoatCourse:
         w1, w2 = rng.uniform(0.03, 0.08), rng.uniform(0.08, 0.15)
         a1, a2 = rng.uniform(0.1, 0.35), rng.uniform(0.02, 0.1)
         p1, p2 = rng.uniform(0, 2 * np.pi, size=2)
-        yaw = (
-            start_yaw
-            + turn * t
-            + a1 * (np.sin(w1 * t + p1) - np.sin(p1))
-            + a2 * (np.sin(w2 * t + p2) - np.sin(p2))
-        )
+        weave_rate = a1 * w1 * np.cos(w1 * t + p1) + a2 * w2 * np.cos(w2 * t + p2)
         speed = speed0 * (1.0 + 0.2 * np.sin(rng.uniform(0.02, 0.06) * t + rng.uniform(0, 2 * np.pi)))
-        step = speed * COURSE_DT
-        x = start_xy[0] + np.concatenate([[0.0], np.cumsum(step[:-1] * np.cos(yaw[:-1]))])
-        y = start_xy[1] + np.concatenate([[0.0], np.cumsum(step[:-1] * np.sin(yaw[:-1]))])
+        x, y, yaw = np.zeros(n), np.zeros(n), np.zeros(n)
+        x[0], y[0], yaw[0] = float(start_xy[0]), float(start_xy[1]), float(start_yaw)
+        for k in range(n - 1):
+            rate = turn + weave_rate[k]
+            r = np.hypot(x[k], y[k])
+            if r > self.home_radius:
+                err = np.arctan2(-y[k], -x[k]) - yaw[k]
+                err = (err + np.pi) % (2 * np.pi) - np.pi
+                rate += float(
+                    np.clip(0.1 * err * (r - self.home_radius), -self.max_home_rate, self.max_home_rate)
+                )
+            yaw[k + 1] = yaw[k] + rate * COURSE_DT
+            x[k + 1] = x[k] + speed[k] * COURSE_DT * np.cos(yaw[k])
+            y[k + 1] = y[k] + speed[k] * COURSE_DT * np.sin(yaw[k])
         self.t, self.x, self.y, self.yaw = t, x, y, yaw
         self.mean_speed = float(speed.mean())
 

@@ -1,9 +1,10 @@
 """TransferRed-Shallow: pick up the red cylinder on the seabed and bring it to the yellow basket.
 
-The basket (a static open box) sits 2.5–5 m from the object on the seabed, both drawn per episode; one to
-three distractor objects lie near the red one. Stage success (SSR): the object gripped and lifted (the
-grasping rule's "holding" state) at least once. Success: the object within ``success_radius_m`` of the
-basket's centre point. CAP target: the object while it is not held, the basket point while it is.
+The basket (a static open box) sits 2.5–5 m beyond the object as seen from the start, so the ego camera
+sees both at the start (ray-cast check); one to three distractor objects lie near the red one.
+Stage success (SSR): the object gripped and lifted (the grasping rule's "holding" state) at least once.
+Success: the object within ``success_radius_m`` of the basket's centre point. CAP target: the object
+while it is not held, the basket point while it is.
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ class TransferRedShallow(GraspTask):
     def __init__(self) -> None:
         super().__init__()
         self.goal = np.zeros(3)
+        self.goal_visible = False
 
     def build(self, spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
         super().build(spec, rng)
@@ -70,21 +72,32 @@ class TransferRedShallow(GraspTask):
         scene = sim.scene
         (x0, x1), (y0, y1) = scene.bounds
         objects = [sim.body_pose(f"obj_{n}")[0] for n in self.distractors]
-        for _ in range(100):
-            d, b = rng.uniform(*self.basket_distance), rng.uniform(-np.pi, np.pi)
-            x, y = self.rest_pos[0] + d * np.cos(b), self.rest_pos[1] + d * np.sin(b)
-            far = all(np.hypot(x - p[0], y - p[1]) > BASKET_HALF + 0.3 for p in objects)
-            if (
-                far
-                and np.hypot(x - self.start_pos[0], y - self.start_pos[1]) > 1.0
-                and x0 < x < x1
-                and y0 < y < y1
-            ):
-                break
         bid = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, BASKET_BODY)
-        floor = scene.floor_height(x, y)
+        self.goal_visible = False
+        fallback = None
+        # Beyond the object as seen from the start, so the ego camera sees object and basket at once
+        # (DESIGN.md: the policy must be able to find the goal from its cameras).
+        for k in range(80):
+            spread = 0.6 if k < 50 else np.pi
+            d, b = rng.uniform(*self.basket_distance), self.start_yaw + rng.uniform(-spread, spread)
+            x, y = self.rest_pos[0] + d * np.cos(b), self.rest_pos[1] + d * np.sin(b)
+            clear = all(np.hypot(x - p[0], y - p[1]) > BASKET_HALF + 0.3 for p in objects)
+            near_start = np.hypot(x - self.start_pos[0], y - self.start_pos[1]) < 1.0
+            if not clear or near_start or not (x0 < x < x1 and y0 < y < y1):
+                continue
+            self._put_basket(sim, bid, x, y, b)
+            fallback = (x, y, b)
+            if sim.in_view(self.goal, self.start_camera, ignore_body=BASKET_BODY):
+                self.goal_visible = True
+                return
+        if fallback is None:  # pragma: no cover - the seabed centre always has room
+            raise RuntimeError("no place for the transfer basket")
+        self._put_basket(sim, bid, *fallback)
+
+    def _put_basket(self, sim: Simulator, bid: int, x: float, y: float, yaw: float) -> None:
+        floor = sim.scene.floor_height(x, y)
         sim.model.body_pos[bid] = [x, y, floor]
-        sim.model.body_quat[bid] = [np.cos(b / 2), 0.0, 0.0, np.sin(b / 2)]
+        sim.model.body_quat[bid] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
         mujoco.mj_forward(sim.model, sim.data)
         self.goal = np.array([x, y, floor + 0.15])
 
@@ -114,4 +127,5 @@ class TransferRedShallow(GraspTask):
     def metrics(self, sim: Simulator) -> dict[str, float]:
         out = super().metrics(sim)
         out["object_to_goal"] = float(np.linalg.norm(sim.body_pose(self.object_body)[0] - self.goal))
+        out["goal_visible_at_start"] = float(self.goal_visible)
         return out
