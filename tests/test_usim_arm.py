@@ -4,6 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from usim.objects import OBJECTS, add_object
 from usim.robot.frames import mat_to_quat
 from usim.sim import Simulator
 from usim.tasks.base import Task, TaskStatus
@@ -26,6 +27,8 @@ class _CubeTask(Task):
             condim=4,
         )
         body.gravcomp = 1000.0 / 1300.0  # water carries 77 % of its weight, as usim.objects does
+        for i, name in enumerate(OBJECTS):  # the task objects, parked on the floor
+            add_object(spec, name, pos=(6.0 + i, 8.0, -5.8))
 
     def reset(self, sim, rng):
         sim.set_robot_pose([-9.0, -8.0, -3.0], yaw=0.0)
@@ -83,6 +86,43 @@ def test_jaws_hold_a_5cm_cube_while_surging(sim):
     )
     assert speed > 0.6
     assert sim.grasped("cube") and worst < 0.03
+
+
+_TURNS = [
+    np.eye(3),
+    np.array([[0, 1, 0], [-1, 0, 0], [0, 0, 1]]),
+    np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]]),
+]
+
+
+@pytest.mark.parametrize("name", list(OBJECTS))
+def test_jaws_hold_each_task_object_while_surging_and_turning(sim, name):
+    obj = OBJECTS[name]
+    q = np.array([0.0, 0.6, 0.9, 0.0, obj.grasp_width / 2 + 0.003])  # jaws just open around it
+    a = np.zeros(13)
+    a[:5] = sim.joint_targets_to_action(q)
+    a[4] = -1.0
+    for turn in _TURNS:  # the first orientation the jaws close on
+        sim.reset(0)
+        sim.set_joint_positions(q)
+        p, R = sim.site_pose("grasp")
+        sim.set_body_pose(obj.body_name, p, mat_to_quat(R @ turn))
+        for _ in range(10):
+            sim.step(a)
+        if sim.failure is None and sim.grasped(obj.body_name):
+            break
+    assert sim.grasped(obj.body_name), f"jaws never closed on {name}"
+    start = sim.body_pose(obj.body_name)[0] - sim.grasp_point()
+    a[5:] = sim.allocator.commands([1e4, 0, 0, 0, 0, 3.0])
+    drift = 0.0
+    for _ in range(50):
+        sim.step(a)
+        drift = max(drift, float(np.linalg.norm(sim.body_pose(obj.body_name)[0] - sim.grasp_point() - start)))
+    print(
+        f"{name}: held={sim.grasped(name=obj.body_name)} after 5 s surge + yaw, slip {drift * 100:.2f} cm, "
+        f"jaws {sim.joint_positions()[4] * 1000:.1f} mm/side"
+    )
+    assert sim.failure is None and sim.grasped(obj.body_name) and drift < 0.02
 
 
 def test_stereo_robot_ignores_joint_actions():

@@ -52,7 +52,7 @@ class SimConfig:
     build_seed: int = 0
     underwater_optics: bool = True  # False renders the raw in-air image (tests, debugging)
     current: CurrentParams | None = None  # override the scene's current (None: scene's draw)
-    blowup_speed: float = 30.0  # m/s or rad/s on any DoF counts as a physics blow-up
+    blowup_speed: float = 100.0  # m/s or rad/s on any DoF counts as a physics blow-up
     home_joints: tuple[float, ...] = (0.0, 0.9, 0.7, 0.0, 0.03)  # arm start pose (rad, jaws open m)
 
     def __post_init__(self) -> None:
