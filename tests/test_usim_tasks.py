@@ -320,3 +320,18 @@ def test_boat_course_stays_in_the_sea():
         course = BoatCourse(rng, rng.uniform(-10, 10, size=2), rng.uniform(-np.pi, np.pi), 185.0)
         assert np.hypot(course.x, course.y).max() < 55.0
         assert np.abs(np.diff(course.yaw) / 0.1).max() < 0.12  # smooth: a gentle helm
+
+
+def test_shortest_path_through_balls():
+    from usim.tasks._common import shortest_path_through_balls
+
+    start = np.zeros(3)
+    # A single ball: straight line minus the radius.
+    assert abs(shortest_path_through_balls(start, [[10.0, 0, 0]], [1.0]) - 9.0) < 1e-9
+    # A waypoint beside the straight line is touched, not visited: 0 → (5, 2) r=1 → (10, 0) r=0.
+    ell = shortest_path_through_balls(start, [[5.0, 2.0, 0], [10.0, 0, 0]], [1.0, 0.0])
+    direct = 2 * np.hypot(5.0, 1.0)  # through (5, 1), the ball's nearest point to the chord
+    assert abs(ell - direct) < 1e-6
+    # Balls on the straight line cost nothing extra.
+    ell = shortest_path_through_balls(start, [[3.0, 0, 0], [6.0, 0.5, 0], [10.0, 0, 0]], [1.0, 1.0, 1.0])
+    assert abs(ell - 9.0) < 1e-6

@@ -1,4 +1,4 @@
-"""Solar charging station: a seabed docking station under a floating solar raft, in blue-green water.
+"""Solar charging station: a seabed docking station under a floating solar raft, in clear offshore water.
 
 The dock is a steel frame with a lit charging pad (emissive ring), guide posts and tilted solar panels on
 its roof; a mooring cable rises to a surface raft carrying more panels. Boulders around it are obstacles
@@ -24,8 +24,8 @@ DOCK_HOVER = 0.8  # goal point above the pad top
 class ChargingStationScene(ProceduralScene):
     name = "charging_station"
     title = "Charge station"
-    water_kind = "coastal"
-    water_jitter = 0.5
+    water_kind = "I"
+    water_jitter = 0.6
     current_speed = 0.15
     floor_z = FLOOR_Z
     bounds = ((-16.0, 16.0), (-16.0, 16.0))

@@ -33,10 +33,10 @@ class LakeScene(ProceduralScene):
     tower_radius = TOWER_RADIUS
 
     def water(self):
-        """Green, fairly turbid freshwater: between Jerlov coastal and turbid, green veiling light."""
+        """Green freshwater: coastal-like attenuation, green veiling light (a landmark stays visible ~10 m)."""
         from usim.render.water import WaterParams
 
-        return WaterParams.jerlov("turbid", attenuation=(0.75, 0.42, 0.80), backscatter=(0.14, 0.36, 0.20))
+        return WaterParams.jerlov("turbid", attenuation=(0.60, 0.30, 0.55), backscatter=(0.14, 0.36, 0.20))
 
     def build_geometry(self, spec: mujoco.MjSpec) -> None:
         g.noise_texture(spec, "lake_mud", (0.20, 0.18, 0.12), (0.38, 0.34, 0.22), seed=61, base_cells=8)

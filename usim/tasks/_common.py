@@ -153,6 +153,37 @@ def polyline_length(points: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
 
 
+def shortest_path_through_balls(start, waypoints, radii, iterations: int = 50) -> float:
+    """Length of the shortest path from ``start`` that touches each waypoint's ball (centre, radius) in
+    order — ℓ of SPL for waypoint tasks, where reaching a waypoint means entering its radius.
+
+    The problem is convex (a sum of norms over points constrained to balls); block-coordinate descent moves
+    each contact point to the best spot on its ball given its neighbours, which converges to the optimum.
+    """
+    start = np.asarray(start, float)
+    centres = np.atleast_2d(np.asarray(waypoints, float))
+    radii = np.broadcast_to(np.asarray(radii, float), (len(centres),))
+    pts = centres.copy()
+    for _ in range(iterations):
+        for i in range(len(pts)):
+            prev = start if i == 0 else pts[i - 1]
+            if i == len(pts) - 1:
+                aim = prev  # the last ball: its point nearest to the previous contact
+            else:
+                a, b = prev, pts[i + 1]
+                ab = b - a
+                t = (
+                    0.0
+                    if not np.any(ab)
+                    else float(np.clip(np.dot(centres[i] - a, ab) / np.dot(ab, ab), 0, 1))
+                )
+                aim = a + t * ab  # the straight line prev → next, where it passes closest to this centre
+            off = aim - centres[i]
+            n = float(np.linalg.norm(off))
+            pts[i] = aim if n <= radii[i] else centres[i] + off * (radii[i] / n)
+    return polyline_length(np.vstack([start[None, :], pts]))
+
+
 # ---------------------------------------------------------------------------------------------- base
 class UsimTask(Task):
     """What the twenty tasks share on top of ``Task``: metrics, a ``waypoints`` view, start placement.

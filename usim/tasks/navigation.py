@@ -19,7 +19,13 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from usim.tasks._common import UsimTask, WaypointProgress, heading_to, polyline_length, yaw_matrix
+from usim.tasks._common import (
+    UsimTask,
+    WaypointProgress,
+    heading_to,
+    shortest_path_through_balls,
+    yaw_matrix,
+)
 from usim.tasks.base import TaskStatus, register_task
 from usim.tasks.grasping import out_of_area
 
@@ -72,9 +78,9 @@ class WaypointTask(UsimTask):
         return p.copy(), yaw_matrix(heading_to(prev, p))
 
     def compute_shortest_path(self, sim: Simulator) -> float:
-        """Polyline start → waypoints, minus the final success radius (intermediate radii ignored)."""
-        path = np.vstack([self.start_pos[None, :], self.progress.waypoints])
-        return max(0.0, polyline_length(path) - self.success_radius_m)
+        """Shortest path from the start entering every waypoint's radius in order (the success rule)."""
+        radii = [self.progress.radius(i) for i in range(len(self.progress.waypoints))]
+        return shortest_path_through_balls(self.start_pos, self.progress.waypoints, radii)
 
     def judge(self, sim: Simulator) -> TaskStatus:
         done = self.progress.update(sim.robot_pose()[0])
@@ -89,8 +95,8 @@ class WaypointTask(UsimTask):
 
     def start_range(self, sim: Simulator, lo: float, hi: float, margin: float = 0.0) -> tuple[float, float]:
         """Start distance range [lo, hi] shrunk so the landmark (``margin`` m beyond the goal) stays within
-        70 % of the episode's visibility; never below lo + 1 m."""
-        return lo, max(lo + 1.0, min(hi, 0.7 * self.visibility_m(sim) - margin))
+        90 % of the episode's visibility (5 % contrast); never below lo + 1 m."""
+        return lo, max(lo + 1.0, min(hi, 0.9 * self.visibility_m(sim) - margin))
 
 
 # ------------------------------------------------------------------------------------------------ goto
@@ -112,13 +118,17 @@ class GotoChargeStation(WaypointTask):
         goal = scene.dock_point(sim.model, sim.data)
         self.goal_yaw = _body_yaw(sim, "dock")
         self.set_waypoints(goal[None, :])
-        lo, hi = self.start_range(sim, 5.0, 10.0)
+        lo, hi = self.start_range(sim, 6.0, 14.0)
         pad = sim.body_pose("dock")[0] + np.array([0.0, 0.0, 0.6])
+        (x0, x1), (y0, y1) = scene.bounds
 
         def sample(rng):
-            d, b = rng.uniform(lo, hi), rng.uniform(-np.pi, np.pi)
-            z = min(goal[2] + rng.uniform(0.3, 2.0), scene.surface_z - 1.0)
-            pos = np.array([goal[0] + d * np.cos(b), goal[1] + d * np.sin(b), z])
+            for _ in range(50):
+                d, b = rng.uniform(lo, hi), rng.uniform(-np.pi, np.pi)
+                z = min(goal[2] + rng.uniform(0.3, 2.0), scene.surface_z - 1.0)
+                pos = np.array([goal[0] + d * np.cos(b), goal[1] + d * np.sin(b), z])
+                if x0 <= pos[0] <= x1 and y0 <= pos[1] <= y1:
+                    break
             return pos, heading_to(pos, pad) + rng.uniform(-0.35, 0.35)
 
         self.place_robot(sim, rng, sample, lambda _p: pad, ignore_body="dock")
@@ -144,7 +154,7 @@ class GotoWaterTower(WaypointTask):
         axis = scene.tower_axis(sim.model, sim.data)
         ring = scene.tower_radius + self.standoff_m
         # Keep the tower wall (standoff beyond the goal) within visibility.
-        lo, hi = self.start_range(sim, 2.5, 10.0, margin=self.standoff_m)
+        lo, hi = self.start_range(sim, 3.0, 10.0, margin=self.standoff_m)
         z_lo, z_hi = scene.floor_z + 1.5, scene.surface_z - 1.5
 
         def sample(rng):
