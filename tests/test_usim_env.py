@@ -141,3 +141,24 @@ def test_blow_up_ends_the_episode_with_a_reason(tmp_path, monkeypatch):
     assert terminated and not truncated and "blow-up" in info["failure"]
     assert np.all(np.isfinite(obs["observation.state"])) and np.all(np.isfinite(info["robot_pos"]))
     e.close()
+
+
+def test_gymnasium_env_checker_passes():
+    from gymnasium.utils.env_checker import check_env
+
+    e = usim.make("GotoPoint-TestBasin", image_size=32)
+    check_env(e)
+    e.close()
+
+
+@pytest.mark.parametrize("task_id", usim.list_tasks())
+def test_every_registered_task_runs_in_the_env(task_id):
+    e = usim.make(task_id, cameras=False)
+    obs, info = e.reset(seed=5)
+    assert e.observation_space.contains(obs) and INFO_KEYS <= set(info)
+    for _ in range(3):
+        obs, reward, terminated, truncated, info = e.step(np.zeros(13, np.float32))
+    assert np.all(np.isfinite(obs["observation.state"])) and np.isfinite(reward)
+    assert info["failure"] is None and info["category"] in ("grasping", "navigation", "transport", "tracking")
+    assert np.all(np.isfinite(info["target_pose"]))
+    e.close()
