@@ -43,3 +43,18 @@ def test_real_episode_is_recorded_and_replays_from_its_seed(tmp_path):
         np.testing.assert_allclose(info["target_pose"], targets[t], atol=1e-4, err_msg=f"target at {t}")
         obs, _, _, _, info = env.step(executed[t])
     env.close()
+
+
+def test_presets_resolve_against_the_registered_paper_tasks():
+    from usim.collect import episode_plan
+    from usim.collect.usim_source import UsimSource
+
+    catalogue = UsimSource().catalogue()
+    if sum(t.in_presets for t in catalogue.values()) < 20:
+        pytest.skip("the twenty paper tasks are not all registered yet")
+    plan = episode_plan(parse_overrides(["preset=usim_full"]), catalogue)
+    assert sum(plan.values()) == 2275 and len(plan) == 20 and TASK not in plan
+    per_cat: dict[str, int] = {}
+    for task, n in plan.items():
+        per_cat[catalogue[task].category] = per_cat.get(catalogue[task].category, 0) + n
+    assert per_cat == {"grasping": 1560, "navigation": 520, "transport": 130, "tracking": 65}

@@ -25,7 +25,7 @@ class CollectConfig:
     episodes: int | None = None  # episodes per task, overriding the preset's quotas
     image_size: int = 128
     seed_base: int = 0
-    max_duration_s: float | None = None  # cut episodes short (smoke runs); cut episodes are not successes
+    max_duration_s: float | None = None  # cut episodes short (smoke runs): kept, flagged cut_short
     shard: int = 0
     num_shards: int = 1
     resume: bool = False  # continue an existing collection whose options differ (e.g. more episodes)

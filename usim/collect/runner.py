@@ -31,7 +31,7 @@ from usim.collect.jobs import (
 )
 from usim.collect.merge import MERGED_MARKER, merge
 from usim.collect.source import make_source
-from usim.collect.worker import WriteError, spawned_worker, worker_loop
+from usim.collect.worker import WriteError, quiet_codec_logs, spawned_worker, worker_loop
 
 COLLECT_META = "collect.json"
 _MUST_MATCH = ("source", "image_size")  # even resume=true cannot mix these
@@ -190,6 +190,7 @@ def collect(cfg: CollectConfig, command: str = "") -> CollectResult:
     if not cfg.out:
         raise ConfigError("out=<dir> is required")
     out = Path(cfg.out).resolve()
+    quiet_codec_logs()
     source = make_source(cfg.source, cfg.image_size, cfg.noise)
     try:
         plan = episode_plan(cfg, source.catalogue())
@@ -252,7 +253,7 @@ def collect(cfg: CollectConfig, command: str = "") -> CollectResult:
         elif finished < len(jobs):
             print(
                 f"{finished}/{len(jobs)} episodes done over all shards; the merge runs once every shard has "
-                "finished (rerun any shard's command, or the same command with merge=true, to merge)"
+                "finished (then rerun any shard's command to merge)"
             )
         if merged and not kept:
             plan_jobs = set(jobs)
