@@ -22,7 +22,7 @@ GRASP_SITE = "grasp"
 READY_Q = np.array([0.0, 0.9, 0.7])  # forearm pointing down, jaws under the front of the hull
 FINGER_BEYOND_SITE = 0.032  # m, jaw tips below the grasp site (0.4 of the 8 cm finger)
 ARM_TRIM = np.array([0.35, 0.5, 0.5])  # rad the IK may move each joint away from the ready pose
-FLOOR_CLEARANCE = 0.004  # m kept between the jaw tips and the surface the object rests on
+FLOOR_CLEARANCE = 0.008  # m kept between the jaw tips and the surface the object rests on
 
 
 @dataclass(frozen=True)
@@ -73,6 +73,7 @@ class GraspExpert(Expert):
         self.depth_offset = self.hover_m
         self.attempts = 0
         self.settle_s = 0.0
+        self.close_hold = None
         self.lift_z = None
         self.hold_goal = None
         self._site_offset = self.ik.site_position(self.sim.data.qpos, READY_Q)
@@ -150,8 +151,9 @@ class GraspExpert(Expert):
                     np.linalg.norm(v) < 0.03
                     and np.max(np.abs(self.sim.joint_positions()[:3] - self.q_arm)) < 0.03
                 )
-                centred = still and np.linalg.norm(err[:2]) < 0.01 and abs(err[2]) < 0.015
+                centred = still and np.linalg.norm(err[:2]) < 0.012 and abs(err[2]) < 0.015
                 if centred or (self.settle_s > 3.0 and np.linalg.norm(err) < 0.025):
+                    self.close_hold = pos.copy()  # hold where the jaws are right, not where the plan said
                     self._goto("close")
                 elif self.settle_s > 3.0:
                     self._retry()
@@ -221,11 +223,18 @@ class GraspExpert(Expert):
         if ph in ("approach", "align", "descend", "close"):
             off = self.hover_m if ph in ("approach", "align") else self.depth_offset
             goal = self._vehicle_goal_for_site(plan_point + [0, 0, off], heading)
+            if ph == "close" and self.close_hold is not None:
+                goal = self.close_hold
             if ph == "approach":
                 v, r = self.goto_setpoints(goal, heading, shift, cruise=self.cruise, face_goal_beyond=1.2)
             else:
+                ff = None
+                if ph == "descend" and self.depth_offset > 0.0:
+                    ff = np.array(
+                        [0.0, 0.0, -self.descend_speed * min(1.0, self.depth_offset / 0.05)]
+                    )  # no lag behind the lowering set-point
                 v, r = self.goto_setpoints(
-                    goal, heading, shift, cruise=0.25, face_goal_beyond=np.inf, k_pos=0.9
+                    goal, heading, shift, cruise=0.25, face_goal_beyond=np.inf, k_pos=0.9, v_ff=ff
                 )
         elif ph == "lift":
             goal = np.array([pos[0], pos[1], self.lift_z])
