@@ -335,3 +335,11 @@ def test_shortest_path_through_balls():
     # Balls on the straight line cost nothing extra.
     ell = shortest_path_through_balls(start, [[3.0, 0, 0], [6.0, 0.5, 0], [10.0, 0, 0]], [1.0, 1.0, 1.0])
     assert abs(ell - 9.0) < 1e-6
+
+
+def test_tasks_of_one_scene_draw_different_episodes():
+    a_sim, a = world("PickBlue-Factory")
+    b_sim, b = world("PickRed-Factory")
+    a_sim.reset(21)
+    b_sim.reset(21)
+    assert not np.allclose(a_sim.robot_pose()[0], b_sim.robot_pose()[0])

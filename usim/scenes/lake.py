@@ -33,7 +33,7 @@ class LakeScene(ProceduralScene):
     tower_radius = TOWER_RADIUS
 
     def water(self):
-        """Green freshwater: coastal-like attenuation, green veiling light (a landmark stays visible ~10 m)."""
+        """Green freshwater: coastal-like attenuation, green veiling light (landmarks visible ~10 m)."""
         from usim.render.water import WaterParams
 
         return WaterParams.jerlov("turbid", attenuation=(0.60, 0.30, 0.55), backscatter=(0.14, 0.36, 0.20))

@@ -53,6 +53,13 @@ class ModernWreckScene(ProceduralScene):
     half_length, half_beam, height = 11.0, 2.6, 3.2
     list_angle = 0.14  # rad about the hull's long axis
 
+    def water(self):
+        """Blue-green shelf water, clearer than Jerlov coastal: a 22 m hull must be seen from its stand-off
+        (at coastal attenuation and 8-12 m depth the back-scatter hid it entirely beyond ~4 m)."""
+        from usim.render.water import WaterParams
+
+        return WaterParams.jerlov("coastal", attenuation=(0.45, 0.15, 0.22))
+
     def build_geometry(self, spec: mujoco.MjSpec) -> None:
         half = 25.0
         g.noise_texture(spec, "modern_sand", (0.30, 0.32, 0.30), (0.50, 0.50, 0.44), seed=81, base_cells=8)

@@ -13,6 +13,7 @@ can be tested on constructed cases:
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -209,6 +210,8 @@ class UsimTask(Task):
 
     # -- episode --------------------------------------------------------------------------------------
     def reset(self, sim: Simulator, rng: np.random.Generator) -> None:
+        # Mix the task id in, so two tasks of one scene draw different episodes from the same seed.
+        rng = np.random.default_rng([task_salt(self.id), *rng.integers(0, 2**32, size=2, dtype=np.uint64)])
         self._success = False
         self._stage = False
         self._path = 0.0
@@ -299,6 +302,11 @@ class UsimTask(Task):
         self.start_visible = False
         sim.set_robot_pose(*fallback)
         self.start_pos, self.start_yaw = np.asarray(fallback[0], float), float(fallback[1])
+
+
+def task_salt(task_id: str) -> int:
+    """A stable 32-bit number from a task id (hashlib, not ``hash()``: identical across processes)."""
+    return int.from_bytes(hashlib.sha256(str(task_id).encode()).digest()[:4], "little")
 
 
 def robot_in_collision(sim: Simulator) -> bool:
