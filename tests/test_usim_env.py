@@ -102,6 +102,17 @@ def test_cap_label_is_the_target_in_the_robot_frame():
     assert np.allclose(label, [3.0, 0.0, 1.0, 0.1, 0.0, 0.3], atol=1e-5)
 
 
+def test_simulator_relative_pose_of_a_body(env):
+    env.reset(seed=4)
+    sim = env.sim
+    sim.set_robot_pose([1.0, 2.0, -3.0], yaw=np.pi / 2)
+    sim.set_body_pose("goal_marker", [1.0, 5.0, -2.0])
+    assert np.allclose(
+        sim.body_in_robot_frame("goal_marker"), [3.0, 0.0, 1.0, 0.0, 0.0, -np.pi / 2], atol=1e-6
+    )
+    assert np.allclose(env.target_pose(), sim.body_in_robot_frame("goal_marker"), atol=1e-6)
+
+
 def test_timeout_truncates_and_success_terminates():
     e = usim.make("GotoPoint-TestBasin", cameras=False, max_duration_s=0.3)
     e.reset(seed=0)

@@ -134,6 +134,7 @@ class Simulator:
         self._render_rng = np.random.default_rng(0)
         self._good_state: np.ndarray | None = None
         self._trimmed = False
+        self._subtree_cache: dict[int, np.ndarray] = {}
         self.reset(0)
 
     # ------------------------------------------------------------------ construction helpers
@@ -320,6 +321,17 @@ class Simulator:
         R = d.xmat[i.rov].reshape(3, 3)
         return R.T @ d.qvel[i.dadr : i.dadr + 3], d.qvel[i.dadr + 3 : i.dadr + 6].copy()
 
+    def pose_in_robot_frame(self, pos, R=None) -> np.ndarray:
+        """[x, y, z, roll, pitch, yaw] of a world pose in the robot frame (CAP label form); R default I."""
+        t_r, R_r = self.robot_pose()
+        return relative_pose(
+            R_r, t_r, np.eye(3) if R is None else np.asarray(R, float), np.asarray(pos, float)
+        )
+
+    def body_in_robot_frame(self, name: str) -> np.ndarray:
+        """CAP-form pose of body ``name`` relative to the robot."""
+        return self.pose_in_robot_frame(*self.body_pose(name))
+
     def set_robot_pose(self, pos, yaw: float = 0.0, roll: float = 0.0, pitch: float = 0.0) -> None:
         """Teleport the vehicle (zero velocity, thrusters spun down) and recompute kinematics."""
         d, i = self.data, self._ids
@@ -398,17 +410,17 @@ class Simulator:
         mujoco.mj_forward(m, d)
 
     def _subtree_geoms(self, body: int) -> np.ndarray:
-        m = self.model
-        bodies = [body] + [k for k in range(m.nbody) if self._is_descendant(k, body)]
-        return np.isin(m.geom_bodyid, bodies)
-
-    def _is_descendant(self, k: int, root: int) -> bool:
-        m = self.model
-        while k != 0:
-            k = int(m.body_parentid[k])
-            if k == root:
-                return True
-        return False
+        """Boolean mask over geoms of ``body`` and its descendants (cached: the tree never changes)."""
+        mask = self._subtree_cache.get(body)
+        if mask is None:
+            m = self.model
+            inside = np.zeros(m.nbody, dtype=bool)
+            inside[body] = True
+            for k in range(body + 1, m.nbody):  # MuJoCo orders bodies parents-first
+                inside[k] = inside[m.body_parentid[k]]
+            mask = inside[m.geom_bodyid]
+            self._subtree_cache[body] = mask
+        return mask
 
     def contacts_with(self, geom: int, body_geoms: np.ndarray) -> bool:
         d = self.data
