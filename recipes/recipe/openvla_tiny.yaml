@@ -1,0 +1,24 @@
+# @package _global_
+# OpenVLA at CPU scale: the Prismatic design (DINOv2-style + SigLIP-style timm ViTs fused channel-wise,
+# fused-GELU MLP projector, Llama) at u0_tiny's backbone size, one action per inference as 13 tokens.
+# Budget (batch, steps, lr, schedule) = u0_tiny's, so the comparison is fair.
+name: openvla_tiny
+train:
+  steps: 2000
+  batch_size: 16
+  lr: 3.0e-4
+  save_every: 500
+policy:
+  kind: openvla
+  chunk_size: 1
+  n_action_steps: 1
+  action_dim: 13
+  n_bins: 256
+  action_vocab_end: null     # byte tokenizer (259 ids) + 256 action ids = the LM vocab (515)
+  normalization:
+    action: q01_q99
+  backbone:
+    name: prismatic_tiny
+    num_cameras: 2
+    tune_vision: true
+    tune_lm: true
