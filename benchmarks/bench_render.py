@@ -95,6 +95,63 @@ def task_world(task_id: str):
     return sim.model, sim.data, list(sim.cameras), env
 
 
+def _cylinder_mesh(centre, radius: float = 0.1, half_height: float = 0.3, n: int = 16):
+    """Vertices and faces of a closed n-sided cylinder (for the merged-mesh comparison)."""
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    ring = np.c_[radius * np.cos(a), radius * np.sin(a)] + centre[:2]
+    verts = np.r_[
+        np.c_[ring, np.full(n, centre[2] - half_height)], np.c_[ring, np.full(n, centre[2] + half_height)]
+    ]
+    faces = []
+    for i in range(n):
+        j = (i + 1) % n
+        faces += [[i, j, n + j], [i, n + j, n + i]]
+    for i in range(1, n - 1):
+        faces += [[0, i + 1, i], [n, n + i, n + i + 1]]
+    return verts, np.array(faces)
+
+
+def merge_world(n: int, merged: bool):
+    """n static cylinders in view, as n geoms or as ONE visual mesh (same triangles, one draw call)."""
+    rng = np.random.default_rng(0)
+    centres = np.c_[rng.uniform(-3, 3, (n, 2)), rng.uniform(-6, -4, n)]
+    spec = mujoco.MjSpec()
+    spec.visual.map.znear = 0.001
+    light = spec.worldbody.add_light()
+    light.pos, light.dir = [0, 0, 2], [0, 0, -1]
+    for name in ("ego", "wrist"):
+        cam = spec.worldbody.add_camera()
+        cam.name, cam.pos, cam.quat, cam.fovy = name, [0, -6, -3], [0.92, 0.38, 0, 0], 75
+    if merged:
+        verts, faces, offset = [], [], 0
+        for c in centres:
+            v, f = _cylinder_mesh(c)
+            verts.append(v)
+            faces.append(f + offset)
+            offset += len(v)
+        mesh = spec.add_mesh()
+        mesh.name = "merged"
+        mesh.uservert = np.concatenate(verts).ravel().tolist()
+        mesh.userface = np.concatenate(faces).ravel().tolist()
+        mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+        g = spec.worldbody.add_geom()
+        g.type, g.meshname, g.contype, g.conaffinity = mujoco.mjtGeom.mjGEOM_MESH, "merged", 0, 0
+        g.rgba = [0.8, 0.5, 0.3, 1]
+    else:
+        for c in centres:
+            g = spec.worldbody.add_geom()
+            g.type, g.size, g.pos, g.rgba = (
+                mujoco.mjtGeom.mjGEOM_CYLINDER,
+                [0.1, 0.3, 0],
+                c,
+                [0.8, 0.5, 0.3, 1],
+            )
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data, ["ego", "wrist"], None
+
+
 SETTINGS = {  # CameraRenderer options per row label
     "fast": dict(),  # the defaults: no shadows/reflections/skybox/MSAA, <= 16 facets
     "mujoco": dict(multisample=None, max_geom_slices=None),  # the model's own MSAA and facets
@@ -141,6 +198,9 @@ def main() -> None:
     ap.add_argument("--tasks", nargs="*", default=[], help="also measure these usim task worlds")
     ap.add_argument("--sizes", type=int, nargs="+", default=[128, 224])
     ap.add_argument("--settings", nargs="+", default=["fast"], choices=list(SETTINGS))
+    ap.add_argument(
+        "--merge", type=int, default=0, help="also compare N static cylinders as N geoms vs one merged mesh"
+    )
     args = ap.parse_args()
     print(
         f"mujoco {mujoco.__version__}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, two cameras per step, "
@@ -153,6 +213,9 @@ def main() -> None:
     print("|" + "---|" * (4 + len(cols)))
     worlds = [(f"synthetic-{n}", lambda n=n: synthetic_world(n)) for n in args.geoms]
     worlds += [(t, lambda t=t: task_world(t)) for t in args.tasks]
+    if args.merge:
+        worlds += [(f"{args.merge}-cyl-geoms", lambda: merge_world(args.merge, False))]
+        worlds += [(f"{args.merge}-cyl-1-mesh", lambda: merge_world(args.merge, True))]
     for label, make_world in worlds:
         world = make_world()
         for setting in args.settings:
