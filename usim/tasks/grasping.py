@@ -23,7 +23,10 @@ from usim.tasks.base import TaskStatus, register_task
 if TYPE_CHECKING:
     from usim.sim import Simulator
 
-LOCKER_Z = -80.0  # under every floor: parked objects are out of sight and out of the way
+# The locker sits this far under the scene's nominal floor: out of sight, but close, because MuJoCo scales
+# the cameras' near clip with the model's extent (a locker 80 m down put it at 5 cm: the wrist view lost
+# everything near the jaws).
+LOCKER_DEPTH = 4.0
 HOLD_S = 3.0
 LIFT_M = 0.05
 SHIFT_M = 0.15
@@ -51,17 +54,23 @@ def grasp_instructions(obj: str, scene: str) -> tuple[str, ...]:
     )
 
 
-def add_object_locker(spec: mujoco.MjSpec) -> None:
-    """A shelf far below the floor where the episode's unused objects rest."""
-    body = spec.worldbody.add_body(name="object_locker", pos=[0.0, 0.0, LOCKER_Z])
+def locker_z(scene_name: str) -> float:
+    from usim.scenes import get_scene
+
+    return float(get_scene(scene_name).floor_z) - LOCKER_DEPTH
+
+
+def add_object_locker(spec: mujoco.MjSpec, z: float) -> None:
+    """A shelf below the floor where the episode's unused objects rest."""
+    body = spec.worldbody.add_body(name="object_locker", pos=[0.0, 0.0, z])
     body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[3.0, 1.0, 0.05], rgba=[0.2, 0.2, 0.2, 1])
 
 
-def park_objects(sim: Simulator, names: list[str]) -> None:
+def park_objects(sim: Simulator, names: list[str], z: float) -> None:
     for k, name in enumerate(names):
         obj = object_def(name)
         sim.set_body_pose(
-            obj.body_name, [-2.5 + 0.6 * k, 0.0, LOCKER_Z + 0.05 + obj.half_height + 0.005], yaw_quat(0.0)
+            obj.body_name, [-2.5 + 0.6 * k, 0.0, z + 0.05 + obj.half_height + 0.005], yaw_quat(0.0)
         )
 
 
@@ -89,9 +98,10 @@ class GraspTask(UsimTask):
         return object_def(self.object_name).body_name
 
     def build(self, spec: mujoco.MjSpec, rng: np.random.Generator) -> None:
-        add_object_locker(spec)
+        z = locker_z(self.scene)
+        add_object_locker(spec, z)
         for k, name in enumerate(OBJECTS):
-            add_object(spec, name, pos=(-2.5 + 0.6 * k, 0.0, LOCKER_Z + 0.2))
+            add_object(spec, name, pos=(-2.5 + 0.6 * k, 0.0, z + 0.2))
 
     # -- episode --------------------------------------------------------------------------------------
     def place_objects(self, sim: Simulator, rng: np.random.Generator) -> np.ndarray:
@@ -123,7 +133,8 @@ class GraspTask(UsimTask):
             sim.set_body_pose(obj.body_name, pos, yaw_quat(rng.uniform(-np.pi, np.pi)))
             if name == self.object_name:
                 rest = pos
-        park_objects(sim, [n for n in OBJECTS if n != self.object_name and n not in self.distractors])
+        unused = [n for n in OBJECTS if n != self.object_name and n not in self.distractors]
+        park_objects(sim, unused, locker_z(self.scene))
         assert target.name == self.object_name
         return rest
 

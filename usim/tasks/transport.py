@@ -28,7 +28,7 @@ BASKET_WALL = 0.2  # wall height (m)
 
 def add_basket(spec: mujoco.MjSpec) -> None:
     """A bright open box (floor + four walls) that marks the transport goal."""
-    body = spec.worldbody.add_body(name=BASKET_BODY, pos=[0.0, 0.0, -60.0])
+    body = spec.worldbody.add_body(name=BASKET_BODY, pos=[0.0, 0.0, -5.0])
     rgba = [1.0, 0.85, 0.0, 1.0]
     box = mujoco.mjtGeom.mjGEOM_BOX
     h, w, t = BASKET_HALF, BASKET_WALL, 0.02
