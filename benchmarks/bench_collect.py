@@ -65,6 +65,27 @@ def run(source: str, workers: int, size: int, episodes: int, seconds: float, tas
         shutil.rmtree(out, ignore_errors=True)
 
 
+def source_only(source: str, size: int, episodes: int, seconds: float, tasks: list[str]) -> float:
+    """Simulate + render alone (frames dropped on the floor), one process: what the collector adds is the
+    difference to the 1-worker row. Env construction is excluded, as in the sustained rate."""
+    from usim.collect.source import make_source
+    from usim.seeds import collection_seed
+
+    src = make_source(source, size)
+    count = [0]
+    total = 0.0
+    for task in tasks:
+        src.run_episode(task, collection_seed(task, 999), lambda f: None, 0.2)  # build the env, warm up
+        for i in range(episodes):
+            t0 = time.perf_counter()
+            src.run_episode(
+                task, collection_seed(task, i), lambda f: count.__setitem__(0, count[0] + 1), seconds
+            )
+            total += time.perf_counter() - t0
+    src.close()
+    return count[0] / total
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--size", type=int, default=128)
@@ -84,6 +105,7 @@ def main() -> None:
         e2e = statistics.median(r["end_to_end"] for r in runs)
         rows.append((w, runs[0]["frames"], sustained, e2e, statistics.median(r["wall"] for r in runs)))
     base = rows[0][2]
+    alone = source_only(a.source, a.size, a.episodes, a.seconds, tasks)
     header = (
         "| workers | frames | sustained frames/s | end-to-end frames/s | wall s | vs 1 worker | usim_full |"
     )
@@ -93,6 +115,7 @@ def main() -> None:
         hours = PAPER_FRAMES / sustained / 3600
         ratio = sustained / base
         print(f"| {w} | {frames} | {sustained:.1f} | {e2e:.1f} | {wall:.1f} | {ratio:.2f}x | {hours:.1f} h |")
+    print(f"| source alone (simulate + render, 1 process, nothing written) | | {alone:.1f} | | | | |")
     best = max(r[2] for r in rows)
     verdict = "meets" if best >= TARGET_FPS else "misses"
     print(

@@ -21,14 +21,17 @@ def test_real_episode_is_recorded_and_replays_from_its_seed(tmp_path):
     import pandas as pd
 
     out = tmp_path / "ds"
-    args = ["preset=usim_mini", f"tasks=[{TASK}]", "episodes=1", "max_duration_s=2.0", "image_size=48"]
+    args = ["preset=usim_mini", f"tasks=[{TASK}]", "episodes=2", "max_duration_s=2.0", "image_size=48"]
     result = collect(parse_overrides([*args, f"out={out}", "progress=false"]))
-    assert result.merged and len(result.kept) == 1
-    row = json.loads((out / "meta" / "usim_episodes.jsonl").read_text().splitlines()[0])
+    assert result.merged and len(result.kept) == 2
+    rows = [json.loads(line) for line in (out / "meta" / "usim_episodes.jsonl").read_text().splitlines()]
+    # the second episode ran in the env the first one used: replay it in a fresh env (reset determinism)
+    row = rows[1]
     assert row["task_id"] == TASK and row["robot"] == "stereo" and row["num_frames"] == 20
     assert row["failure"] in (None, "cut_short") and row["shortest_path_length"] > 0
 
     data = pd.read_parquet(next((out / "data").rglob("*.parquet")))
+    data = data[data["episode_index"] == 1]
     states = np.stack(data["observation.state"].to_numpy())
     executed = np.stack(data["action_executed"].to_numpy())
     targets = np.stack(data["observation.target_pose"].to_numpy())

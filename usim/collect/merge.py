@@ -80,10 +80,19 @@ def merge(
     meta = LeRobotDatasetMetadata(DATASET_REPO_ID, root=tmp)
     if meta.total_episodes != len(kept):
         raise RuntimeError(f"merged {meta.total_episodes} episodes, expected {len(kept)}")
-    lengths = [int(x) for x in meta.episodes["length"]]
+    episodes = meta.episodes
+    lengths = [int(x) for x in episodes["length"]]
     for i, r in enumerate(kept):
         if lengths[i] != r.num_frames:
             raise RuntimeError(f"merged episode {i} has {lengths[i]} frames, its record says {r.num_frames}")
+        for key in meta.video_keys:  # every frame has its video frame: no drift between data and video
+            span = float(episodes[f"videos/{key}/to_timestamp"][i]) - float(
+                episodes[f"videos/{key}/from_timestamp"][i]
+            )
+            if abs(span * meta.fps - r.num_frames) > 0.5:
+                raise RuntimeError(
+                    f"merged episode {i}: {key} holds {span * meta.fps:.1f} frames, not {r.num_frames}"
+                )
 
     split = split_episodes(kept, test_fraction)
     split_of = {i: name for name, idx in split.items() for i in idx}

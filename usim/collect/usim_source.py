@@ -1,8 +1,11 @@
 """The real episode source: ``usim.make(task)`` driven by ``usim.experts.make_expert(env, noise, seed)``.
 
 Frame t holds the observation at t, the expert's label and the executed command applied from t to t+0.1 s,
-and the CAP target from ``info`` at t (DESIGN.md). One env per task is built once per worker and reset with
-each episode's seed, since compiling a world costs far more than an episode reset.
+and the CAP target from ``info`` at t (DESIGN.md).
+
+Each episode gets a freshly built env (~0.5 s, a few % of an episode): a reused env carried sensor state
+over its reset (frame 0's ``imu_la`` held the last episode's acceleration), so episodes were not
+reproducible from their seed alone. ``reuse_envs=True`` restores the cache once that is fixed upstream.
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ _NON_PRESET_MARKERS = ("Test",)  # development tasks (e.g. GotoPoint-TestBasin) 
 
 
 class UsimSource:
+    reuse_envs = False
+
     def __init__(self, image_size: int = 128, noise: bool = True):
         self.image_size = image_size
         self.noise = noise
@@ -34,6 +39,8 @@ class UsimSource:
         return out
 
     def _env(self, task_id: str):
+        if not self.reuse_envs:
+            self.close()
         if task_id not in self._envs:
             import usim
 

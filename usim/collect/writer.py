@@ -100,6 +100,9 @@ class SegmentWriter:
                     vcodec="h264", pix_fmt="yuv420p", g=2, crf=self.crf, preset=self.codec_preset
                 ),
                 streaming_encoding=True,
+                # lerobot's streaming encoder drops frames when its queue is full (it was made for live
+                # robots). Offline we would rather wait: 0 = unbounded queue, and save_episode checks.
+                encoder_queue_maxsize=0,
                 encoder_threads=1,
                 metadata_buffer_size=self.segment_episodes,
             )
@@ -115,6 +118,11 @@ class SegmentWriter:
 
     def save_episode(self, record: EpisodeRecord) -> None:
         ds = self._dataset()
+        dropped = getattr(getattr(ds.writer, "_streaming_encoder", None), "_dropped_frames", {}) or {}
+        if any(dropped.values()):
+            raise RuntimeError(
+                f"the video encoder dropped frames {dropped}; refusing a desynchronised episode"
+            )
         record.segment = self.segment_name
         record.segment_episode_index = self._saved
         ds.save_episode()
