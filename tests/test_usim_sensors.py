@@ -93,3 +93,14 @@ def test_sensors_run_at_their_own_rates(sim):
     assert distinct["dvl_h"] == 11 and distinct["pressure"] == 11
     assert distinct["imu_av"] == 20
     assert np.allclose(s[STATE_FIELDS["pwm"]], a[5:])
+
+
+def test_dvl_drops_out_beyond_max_range():
+    from usim.robot.params import RobotParams, SensorParams
+
+    sim = Simulator("test_basin", robot=RobotParams(kind="stereo", sensors=SensorParams(dvl_max_range=1.0)))
+    floor = sim.scene.floor_z
+    for height, want in ((0.7, True), (3.0, False)):
+        sim.set_robot_pose([-8.0, 8.0, floor + height])
+        sim.sensors.reset(sim.data, np.random.default_rng(0))
+        assert sim.sensors.readings["dvl_valid"] is want
