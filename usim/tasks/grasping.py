@@ -109,7 +109,6 @@ class GraspTask(UsimTask):
         scene = sim.scene
         surface = scene.surfaces[int(rng.integers(len(scene.surfaces)))]
         self.surface_name = surface.name
-        target = object_def(self.object_name)
         others = [n for n in OBJECTS if n != self.object_name]
         n_distract = int(rng.integers(1, self.max_distractors + 1))
         self.distractors = [others[i] for i in rng.choice(len(others), size=n_distract, replace=False)]
@@ -135,7 +134,6 @@ class GraspTask(UsimTask):
                 rest = pos
         unused = [n for n in OBJECTS if n != self.object_name and n not in self.distractors]
         park_objects(sim, unused, locker_z(self.scene))
-        assert target.name == self.object_name
         return rest
 
     def start_sampler(self, sim: Simulator, anchor: np.ndarray):
