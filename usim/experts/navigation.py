@@ -31,7 +31,11 @@ class GotoExpert(Expert):
         goal = self.view.goal()
         if self.phase == "search":
             self.search_s += self.dt
-            if self.view.in_view(goal) or self.search_s > 2 * np.pi / SEARCH_YAW_RATE + 2:
+            seen = self.view.look_at()
+            if (
+                self.view.in_view(goal if seen is None else seen)
+                or self.search_s > 2 * np.pi / SEARCH_YAW_RATE + 2
+            ):
                 self.phase = "go"
 
     def command(self, shift: GoalShift) -> np.ndarray:

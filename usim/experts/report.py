@@ -177,6 +177,9 @@ def run_report(
     todo = [(t, i) for t in tasks for i in range(seeds) if (t, i) not in done]
     if todo:
         print(f"running {len(todo)} episodes ({len(done)} already in {log}) on {workers} workers", flush=True)
+    if log.exists() and log.stat().st_size and not log.read_bytes().endswith(b"\n"):
+        with log.open("a") as f:
+            f.write("\n")  # a line cut by an interruption stays alone (and ignored)
     with log.open("a") as f:
         if workers <= 1:
             for t, i in todo:

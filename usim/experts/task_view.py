@@ -70,7 +70,8 @@ class TaskView:
         cams = [camera] if camera else self.forward_cameras()
         for c in cams:
             try:
-                if fn(np.asarray(point, float), c):
+                # Field of view only: the target's own geometry must not count as hiding it.
+                if fn(np.asarray(point, float), c, occlusion=False):
                     return True
             except (KeyError, ValueError):
                 continue
