@@ -50,8 +50,9 @@ def _clean(value: Any) -> Any:
     return value
 
 
-def read_trials(path: Path) -> list[dict[str, Any]]:
-    """Every complete line of a trial log; a torn last line (a crash mid-write) is dropped from the file."""
+def read_trials(path: Path, repair: bool = False) -> list[dict[str, Any]]:
+    """Every complete line of a trial log, ignoring a torn last line (a crash mid-write, or a line being
+    written right now). ``repair`` also cuts it from the file: only the folder's writer, before appending."""
     path = Path(path)
     if not path.exists():
         return []
@@ -66,7 +67,7 @@ def read_trials(path: Path) -> list[dict[str, Any]]:
             records.append(json.loads(line))
         except json.JSONDecodeError as err:
             raise ConfigError(f"{path}: line {i + 1} is not valid JSON ({err}); fix or remove it") from None
-    if tail.strip():  # torn write: keep only the complete lines
+    if repair and tail.strip():  # torn write: keep only the complete lines
         write_atomic(path, b"".join(line + b"\n" for line in complete if line.strip()))
     return records
 
@@ -94,31 +95,57 @@ class TrialLog:
         self.close()
 
 
+class FolderLock:
+    """An exclusive ``flock`` on ``out/.lock``: two runs appending to one log would duplicate trials."""
+
+    def __init__(self, out: Path):
+        self.path = Path(out) / ".lock"
+        self._fh = None
+
+    def __enter__(self) -> FolderLock:
+        import fcntl
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(self.path, "w")
+        try:
+            fcntl.flock(self._fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._fh.close()
+            raise ConfigError(f"another sim_eval run is writing to {self.path.parent}") from None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fh is not None:
+            self._fh.close()  # closing releases the lock
+
+
 def prepare_folder(out: Path, identity: Mapping[str, Any], overwrite: bool) -> list[dict[str, Any]]:
-    """Create or reopen ``out``; return the trials already finished there (for resume)."""
+    """Create or reopen ``out`` (hold its ``FolderLock``); return the trials already finished there.
+
+    ``overwrite`` discards whatever the folder held; otherwise a folder made by a different run (policy,
+    loop or env settings) is refused, naming the settings that differ.
+    """
     out = Path(out)
     run_file = out / RUN
     identity = _clean(dict(identity))
-    if run_file.exists():
+    if overwrite:
+        for name in (TRIALS, RUN, "errors.jsonl", *DERIVED):
+            (out / name).unlink(missing_ok=True)
+        shutil.rmtree(out / VIDEOS, ignore_errors=True)
+    elif run_file.exists():
         old = json.loads(run_file.read_text())
         diff = sorted(k for k in set(old) | set(identity) if old.get(k) != identity.get(k))
-        if diff and not overwrite:
+        if diff:
             details = "; ".join(f"{k}: {old.get(k)!r} -> {identity.get(k)!r}" for k in diff)
             raise ConfigError(
                 f"{out} holds results of a different run ({details}); "
                 "pick another out= or pass overwrite=true"
             )
-        if diff:
-            for name in (TRIALS, RUN, *DERIVED):
-                (out / name).unlink(missing_ok=True)
-            shutil.rmtree(out / VIDEOS, ignore_errors=True)
-    elif (out / TRIALS).exists() and not overwrite:
+    elif (out / TRIALS).exists():
         raise ConfigError(f"{out} has {TRIALS} but no {RUN}; pass overwrite=true to start over")
-    elif overwrite:
-        (out / TRIALS).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
     write_atomic(run_file, json.dumps(identity, indent=2, sort_keys=True) + "\n")
-    return read_trials(out / TRIALS)
+    return read_trials(out / TRIALS, repair=True)
 
 
 def _flatten(record: Mapping[str, Any]) -> dict[str, Any]:

@@ -29,6 +29,7 @@ from .protocol import TrialJob, build_jobs, load_callable, select_tasks
 from .results import (
     TRIALS,
     VIDEOS,
+    FolderLock,
     TrialLog,
     dump_json,
     prepare_folder,
@@ -176,12 +177,15 @@ def run_eval(cfg: EvalConfig, log=print) -> dict[str, Any]:
     jobs = build_jobs(tasks, cfg.trials)
     name = policy_name(cfg.policy)
     out = Path(cfg.out or f"results/{name}")
+    with FolderLock(out):
+        return _run_locked(cfg, out, name, jobs, len(tasks), log)
+
+
+def _run_locked(cfg: EvalConfig, out: Path, name: str, jobs: list[TrialJob], n_tasks: int, log) -> dict:
     done = prepare_folder(out, run_identity(cfg), cfg.overwrite)
     finished = {(r["task_id"], r["trial"]) for r in done}
     todo = sorted((j for j in jobs if j.key not in finished), key=lambda j: (j.task_id, j.trial))
-    log(
-        f"sim_eval: {len(jobs)} trials over {len(tasks)} tasks; {len(jobs) - len(todo)} already done in {out}"
-    )
+    log(f"sim_eval: {len(jobs)} trials over {n_tasks} tasks; {len(jobs) - len(todo)} already done in {out}")
 
     run_cfg, server = cfg, None
     if cfg.serve and todo and cfg.policy not in ("random", "expert") and not cfg.policy.startswith("tcp://"):

@@ -188,3 +188,23 @@ def test_cli_reports_bad_options_clearly():
     )
     assert proc.returncode == 2
     assert "unknown task(s) NoSuchTask" in proc.stderr and "ToyGoto-A" in proc.stderr
+
+
+def test_a_folder_takes_one_writer_at_a_time(tmp_path):
+    from sim_eval.results import FolderLock
+
+    with FolderLock(tmp_path / "run"):
+        with pytest.raises(ConfigError, match="another sim_eval run"):
+            run_eval(_cfg(tmp_path, "policy=random", "trials=1", "tasks=ToyGoto-A"), log=_quiet)
+    assert (
+        run_eval(_cfg(tmp_path, "policy=random", "trials=1", "tasks=ToyGoto-A"), log=_quiet)["overall"]["n"]
+        == 1
+    )
+
+
+def test_readers_never_rewrite_a_log_being_written(tmp_path):
+    log = tmp_path / "trials.jsonl"
+    log.write_text('{"a": 1}\n{"a": 2, "par')
+    assert read_trials(log) == [{"a": 1}]
+    assert log.read_text().endswith('"par')  # untouched by a reader
+    assert read_trials(log, repair=True) == [{"a": 1}] and log.read_text() == '{"a": 1}\n'

@@ -147,7 +147,7 @@ def test_tiny_u0_checkpoint_served_over_loopback(tmp_path):
     srv, thread, address = _start(policy, max_request_mb=8.0)
     client = None
     try:
-        client = PolicyClient(address, timeout_s=30)
+        client = PolicyClient(address, timeout_s=120)  # generous: CI machines may be heavily loaded
         assert (client.control_mode, client.chunk_size) == ("chunk", 16)
         rec = run_trial(ToyEnv(), client, TrialJob("ToyPick-A", "grasping", 0, 5), LoopSettings(max_steps=20))
         assert rec["steps"] == 20 and rec["inferences"] == 2 and rec["mode"] == "chunk"
