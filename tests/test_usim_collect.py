@@ -256,3 +256,13 @@ def test_two_spawned_workers_and_two_shards_merge_into_one_dataset(tmp_path):
         (t, i) for t in SMALL_TASKS for i in range(3)
     )
     assert len({r["seed"] for r in rows}) == 6
+
+
+def test_command_line_errors_are_clear(tmp_path, capsys):
+    from usim.collect.runner import main
+
+    assert main(["preset=usim_huge", f"out={tmp_path}/x"]) == 2
+    assert "valid: ['usim_full', 'usim_mini', 'usim_smoke']" in capsys.readouterr().err
+    assert main([*SMALL, f"out={tmp_path}/x", "tasks=[Nope]"]) == 2
+    assert "unknown task(s) ['Nope']" in capsys.readouterr().err and not (tmp_path / "x").exists()
+    assert main(["--help"]) == 0 and "usim_smoke" in capsys.readouterr().out

@@ -186,7 +186,17 @@ def _run_spawned(cfg, segments_dir: Path, run_id: str, todo, on_event) -> None:
         raise RuntimeError("; ".join(errors) + " — rerun the same command to resume")
 
 
+def _command_for(cfg: CollectConfig) -> str:
+    defaults = asdict(CollectConfig())
+    parts = [
+        f"{k}={v}" for k, v in asdict(cfg).items() if v != defaults[k] and k not in ("overwrite", "resume")
+    ]
+    return "python -m usim.collect " + " ".join(p.replace(" ", "").replace("'", "") for p in parts)
+
+
 def collect(cfg: CollectConfig, command: str = "") -> CollectResult:
+    """Collect (this shard of) the plan into ``cfg.out``, resuming whatever was committed, then merge."""
+    command = command or _command_for(cfg)
     if not cfg.out:
         raise ConfigError("out=<dir> is required")
     out = Path(cfg.out).resolve()
@@ -280,10 +290,28 @@ def summary(result: CollectResult) -> str:
     return "\n".join(lines)
 
 
+def usage() -> str:
+    from usim.collect.config import PRESETS
+
+    defaults = asdict(CollectConfig())
+    lines = [
+        "usage: python -m usim.collect preset=<name> out=<dir> [workers=<n>] [key=value ...]",
+        "presets:",
+        *(f"  {name:<11} {p.description}" for name, p in PRESETS.items()),
+        "options (default):",
+        *(f"  {k}={v}" for k, v in defaults.items() if k not in ("preset", "out")),
+        "see docs/usim_collect.md",
+    ]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     from usim.collect.config import parse_overrides
 
     argv = sys.argv[1:] if argv is None else argv
+    if not argv or any(a in ("-h", "--help", "help") for a in argv):
+        print(usage())
+        return 0 if argv else 2
     try:
         cfg = parse_overrides(argv)
         result = collect(cfg, command="python -m usim.collect " + " ".join(argv))
@@ -293,5 +321,8 @@ def main(argv: list[str] | None = None) -> int:
     except WriteError as err:
         print(f"write error: {err}", file=sys.stderr)
         return 3
+    except RuntimeError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
     print(summary(result))
     return 0 if result.merged or result.done < result.planned else 1
