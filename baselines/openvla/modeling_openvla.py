@@ -118,7 +118,9 @@ class PrismaticVLM(Backbone):
         self.vision_backbone = PrismaticVisionBackbone(cfg)
         llm_cfg = LlamaConfig(**cfg.llm)
         llm_cfg._attn_implementation = cfg.attn_implementation
-        self.projector = FusedMLPProjector(self.vision_backbone.embed_dim, llm_cfg.hidden_size, cfg.projector_ratio)
+        self.projector = FusedMLPProjector(
+            self.vision_backbone.embed_dim, llm_cfg.hidden_size, cfg.projector_ratio
+        )
         self.language_model = LlamaForCausalLM(llm_cfg)
         self.hidden_size = llm_cfg.hidden_size
         self.vocab_size = llm_cfg.vocab_size
@@ -128,7 +130,9 @@ class PrismaticVLM(Backbone):
         self.tokens_per_image = self.vision_backbone.num_patches
         self.tokenizer = make_tokenizer(cfg.tokenizer if cfg.tokenizer is not None else cfg.checkpoint)
         if self.tokenizer.vocab_size > self.vocab_size:
-            raise ValueError(f"tokenizer has {self.tokenizer.vocab_size} ids but the LM vocab is {self.vocab_size}")
+            raise ValueError(
+                f"tokenizer has {self.tokenizer.vocab_size} ids but the LM vocab is {self.vocab_size}"
+            )
         if cfg.checkpoint:
             load_safetensors_into(self, cfg.checkpoint)
         self.set_trainable(cfg.tune_vision, cfg.tune_lm)
@@ -148,7 +152,9 @@ class PrismaticVLM(Backbone):
         patches = self.vision_backbone(pixel_values.flatten(0, 1))
         image = self.projector(patches).reshape(b, n * patches.shape[1], -1)
         text = self.embed_tokens(input_ids).to(image.dtype)
-        mask = torch.cat([torch.ones(image.shape[:2], dtype=torch.bool, device=image.device), attention_mask.bool()], 1)
+        mask = torch.cat(
+            [torch.ones(image.shape[:2], dtype=torch.bool, device=image.device), attention_mask.bool()], 1
+        )
         return torch.cat([image, text], dim=1), mask
 
     def forward(self, pixel_values, input_ids, attention_mask) -> BackboneOutput:
@@ -175,7 +181,11 @@ def prismatic(**kwargs) -> PrismaticVLM:
 def prismatic_tiny(**kwargs) -> PrismaticVLM:
     """Same design at u0_tiny's size: 64-d towers (2 blocks read), 64 px / patch 16, 128-d 2-layer Llama."""
     defaults = dict(
-        dino=dict(DINO_TINY), siglip=dict(SIGLIP_TINY), image_size=64, patch_size=16, llm=dict(LLAMA_TINY),
+        dino=dict(DINO_TINY),
+        siglip=dict(SIGLIP_TINY),
+        image_size=64,
+        patch_size=16,
+        llm=dict(LLAMA_TINY),
         max_text_tokens=64,
     )
     return _prismatic(defaults, **kwargs)
@@ -209,11 +219,15 @@ class OpenVLAPolicy(BasePolicy):
     def prefix(self, batch: Mapping[str, Any]) -> tuple[torch.Tensor, torch.Tensor]:
         """Image patches + prompt embeddings (B, T, D) and their mask; the last position is always real."""
         device = self.device
-        images = [batch[k] for k in ("observation.images.ego", "observation.images.wrist")][: self.vlm.num_cameras]
+        images = [batch[k] for k in ("observation.images.ego", "observation.images.wrist")][
+            : self.vlm.num_cameras
+        ]
         pixels = prepare_images(images, self.vlm.image_size, self.vlm.image_mean, self.vlm.image_std)
         tasks = batch["task"]
         tasks = [tasks] if isinstance(tasks, str) else list(tasks)
-        ids, mask = tokenize_prompts(self.vlm.tokenizer, build_prompts(tasks, self.config.prompt), self.vlm.max_text_tokens)
+        ids, mask = tokenize_prompts(
+            self.vlm.tokenizer, build_prompts(tasks, self.config.prompt), self.vlm.max_text_tokens
+        )
         return self.vlm.embed(pixels.to(device), ids.to(device), mask.to(device))
 
     def _action_labels(self, batch) -> torch.Tensor:
@@ -237,7 +251,11 @@ class OpenVLAPolicy(BasePolicy):
         with torch.no_grad():
             pred = logits.argmax(-1)
             err = (self.action_tokenizer.decode(pred) - self.action_tokenizer.decode(labels)).abs().mean()
-        logs = {"loss": float(loss.detach()), "token_accuracy": float((pred == labels).float().mean()), "l1": float(err)}
+        logs = {
+            "loss": float(loss.detach()),
+            "token_accuracy": float((pred == labels).float().mean()),
+            "l1": float(err),
+        }
         return loss, logs
 
     # --- inference --------------------------------------------------------------------------------
@@ -256,7 +274,9 @@ class OpenVLAPolicy(BasePolicy):
             embeds, full = prefix, mask
             ids = []
             for _ in range(a):
-                out = lm(inputs_embeds=embeds, attention_mask=full.long(), position_ids=positions_from_mask(full))
+                out = lm(
+                    inputs_embeds=embeds, attention_mask=full.long(), position_ids=positions_from_mask(full)
+                )
                 ids.append(self._next_action_id(out.logits[:, -1].float()))
                 embeds = torch.cat([embeds, self.vlm.embed_tokens(ids[-1][:, None]).to(embeds.dtype)], 1)
                 full = torch.cat([full, torch.ones_like(full[:, :1])], 1)
@@ -264,8 +284,12 @@ class OpenVLAPolicy(BasePolicy):
         cache = DynamicCache()
         positions = positions_from_mask(mask)
         out = lm(
-            inputs_embeds=prefix, attention_mask=mask.long(), position_ids=positions,
-            cache=cache, use_cache=True, logits_to_keep=1,
+            inputs_embeds=prefix,
+            attention_mask=mask.long(),
+            position_ids=positions,
+            cache=cache,
+            use_cache=True,
+            logits_to_keep=1,
         )
         ids = [self._next_action_id(out.logits[:, -1].float())]
         full, pos = mask, positions[:, -1:]
@@ -274,7 +298,10 @@ class OpenVLAPolicy(BasePolicy):
             pos = pos + 1
             out = lm(
                 inputs_embeds=self.vlm.embed_tokens(ids[-1][:, None]).to(prefix.dtype),
-                attention_mask=full.long(), position_ids=pos, cache=cache, use_cache=True,
+                attention_mask=full.long(),
+                position_ids=pos,
+                cache=cache,
+                use_cache=True,
             )
             ids.append(self._next_action_id(out.logits[:, -1].float()))
         return self.action_tokenizer.decode(torch.stack(ids, 1))[:, None]
@@ -292,7 +319,8 @@ class OpenVLAPolicy(BasePolicy):
 
         vb = self.vlm.vision_backbone
         return {
-            "dino": n(vb.featurizer), "siglip": n(vb.fused_featurizer), "projector": n(self.vlm.projector),
+            "dino": n(vb.featurizer),
+            "siglip": n(vb.fused_featurizer),
+            "projector": n(self.vlm.projector),
             "llm": n(self.vlm.language_model),
         }
-

@@ -1,0 +1,30 @@
+# @package _global_
+# pi0.5 at CPU scale: a PaliGemma-style prefix (u0_tiny's widths: 64-d SigLIP, 128-d 2-layer Gemma,
+# byte tokenizer) and a 64-d 2-layer Gemma action expert with adaRMS time conditioning, shared attention,
+# H = 16, 10 Euler steps, quantile normalisation, the state as 256-bin text in the prompt.
+# Budget (batch, steps, lr, schedule) = u0_tiny's, so the comparison is fair.
+name: pi05_tiny
+train:
+  steps: 2000
+  batch_size: 16
+  lr: 3.0e-4
+  save_every: 500
+policy:
+  kind: pi05
+  chunk_size: 16
+  n_action_steps: 1          # receding horizon
+  num_inference_steps: 10
+  action_dim: 13
+  state_dim: 29
+  n_state_bins: 256
+  normalization:
+    observation.state: q01_q99
+    action: q01_q99
+  backbone:
+    name: paligemma_tiny
+    num_cameras: 2
+    max_text_tokens: 256     # bytes: the 29 state integers take ~115
+    tune_vision: true
+    tune_lm: true
+  action_expert:
+    name: gemma_expert_tiny
