@@ -17,6 +17,8 @@ import sys
 import time
 import traceback
 from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
@@ -39,6 +41,7 @@ from .results import (
 )
 
 # Options that change what a trial produces; a folder's trials must all agree on them to be resumed.
+MAX_POOL_RESTARTS = 2
 IDENTITY_KEYS = ("policy", "mode", "execute_steps", "latency_ms", "max_steps", "env", "env_factory")
 
 
@@ -134,10 +137,29 @@ def _execute(todo: list[TrialJob], cfg: EvalConfig, out: Path) -> Iterator[dict[
             assert _WORKER is not None
             _WORKER.close_env()
         return
-    ctx = mp.get_context("spawn")
+    # ProcessPoolExecutor, not multiprocessing.Pool: a worker killed by a segfault (EGL, MuJoCo) breaks the
+    # executor with an error instead of hanging the run; the unfinished jobs then go to a fresh pool.
     init_args = (asdict(cfg), str(out), cfg.workers)
-    with ctx.Pool(cfg.workers, initializer=_init_worker, initargs=init_args) as pool:
-        yield from pool.imap_unordered(_run_job, todo, chunksize=1)
+    pending = list(todo)
+    for _attempt in range(MAX_POOL_RESTARTS + 1):
+        if not pending:
+            return
+        executor = ProcessPoolExecutor(
+            cfg.workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=init_args
+        )
+        futures = {executor.submit(_run_job, job): job for job in pending}
+        try:
+            for fut in as_completed(futures):
+                try:
+                    record = fut.result()
+                except BrokenProcessPool:
+                    break
+                pending.remove(futures[fut])
+                yield record
+        finally:
+            executor.shutdown(wait=True, cancel_futures=True)
+    for job in pending:  # still crashing after the restarts: report, the next run retries them
+        yield {"error": f"worker process died {MAX_POOL_RESTARTS + 1} times while running it", **asdict(job)}
 
 
 def _start_server(cfg: EvalConfig) -> tuple[Any, str]:

@@ -114,6 +114,18 @@ def make_toy_env(task_id: str, **options: Any) -> ToyEnv:
     return ToyEnv(task_id, **options)
 
 
+class _CrashingToyEnv(ToyEnv):
+    def reset(self, *, seed=None, options=None):
+        import os
+
+        os._exit(3)  # dies like a segfaulting renderer: no exception, no cleanup
+
+
+def make_crashing_toy_env(task_id: str, **options: Any) -> ToyEnv:
+    """``ToyPick-A`` kills its process on reset (for testing worker crashes); other tasks are normal."""
+    return _CrashingToyEnv(task_id, **options) if task_id == "ToyPick-A" else ToyEnv(task_id, **options)
+
+
 def _toward(rel: np.ndarray, gain: float = 2.0) -> np.ndarray:
     a = np.zeros(13, np.float32)
     a[5:8] = np.clip(gain * rel, -1.0, 1.0)

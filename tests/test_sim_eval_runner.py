@@ -208,3 +208,24 @@ def test_readers_never_rewrite_a_log_being_written(tmp_path):
     assert read_trials(log) == [{"a": 1}]
     assert log.read_text().endswith('"par')  # untouched by a reader
     assert read_trials(log, repair=True) == [{"a": 1}] and log.read_text() == '{"a": 1}\n'
+
+
+def test_a_dying_worker_does_not_hang_or_lose_the_run(tmp_path):
+    cfg = parse_overrides(
+        EvalConfig,
+        [
+            "task_source=sim_eval.testing:toy_catalogue",
+            "env_factory=sim_eval.testing:make_crashing_toy_env",
+            "policy=random",
+            "tasks=ToyGoto-A,ToyPick-A",
+            "trials=2",
+            "workers=2",
+            "videos=0",
+            f"out={tmp_path / 'run'}",
+        ],
+    )
+    s = run_eval(cfg, log=_quiet)
+    done = read_trials(tmp_path / "run" / "trials.jsonl")
+    assert sorted((r["task_id"], r["trial"]) for r in done) == [("ToyGoto-A", 0), ("ToyGoto-A", 1)]
+    assert s["run"]["errors"] == 2  # both ToyPick-A trials, reported in errors.jsonl, retried next run
+    assert (tmp_path / "run" / "errors.jsonl").read_text().count("ToyPick-A") == 2
