@@ -10,6 +10,7 @@ from usim.render.camera import (
     in_view,
     project_point,
 )
+from usim.render.merge import merge_static_geoms, mergeable_geoms
 from usim.render.optics import apply_underwater_optics, pixel_directions, pixel_rays, view_up_component
 from usim.render.video import VideoWriter, best_codec, compose_frame
 from usim.render.water import JERLOV_TYPES, WaterParams
@@ -26,6 +27,8 @@ __all__ = [
     "camera_id",
     "compose_frame",
     "in_view",
+    "merge_static_geoms",
+    "mergeable_geoms",
     "pixel_directions",
     "pixel_rays",
     "project_point",
