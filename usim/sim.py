@@ -87,14 +87,14 @@ class Simulator:
         self,
         scene: Scene | str,
         task: Task | None = None,
-        robot: str | RobotParams = "arm",
+        robot: str | RobotParams | None = None,
         config: SimConfig | None = None,
     ):
         self.config = config or SimConfig()
         self.scene: Scene = get_scene(scene)() if isinstance(scene, str) else scene
         self.task = task
-        if task is not None and isinstance(robot, str) and robot != task.robot:
-            robot = task.robot
+        if robot is None:  # the task's robot kind, else the arm robot
+            robot = task.robot if task is not None else "arm"
         self.robot_params = robot if isinstance(robot, RobotParams) else RobotParams(kind=robot)
         self.kind = self.robot_params.kind
         self.cameras: tuple[str, str] = self.robot_params.camera_names
