@@ -122,3 +122,39 @@ class _Frozen:
         chunk[:, 5:8] = 0.0
         chunk[:, 1] = 1.0  # non-zero marker so "any()" tells a policy action from the zero hold action
         return chunk
+
+
+def test_metrics_of_a_hand_built_trajectory():
+    """An L-shaped path to a target at (1, 1.02, 0): 20 steps along x, then y until within 0.3 m.
+
+    By hand: 0.05 m per step; success when 1.02 - y < 0.3, i.e. y = 0.75 after 15 more steps. Path
+    p = 1 + 0.75 = 1.75 m, ℓ = |(1, 1.02)| = 1.42843 (the toy's straight line), SPL = ℓ / p = 0.81624,
+    duration 35 steps = 3.5 s.
+    """
+
+    class FixedTarget(ToyEnv):
+        def reset(self, *, seed=None, options=None):
+            obs, info = super().reset(seed=seed)
+            self._target = np.array([1.0, 1.02, 0.0])
+            self._shortest = float(np.hypot(1.0, 1.02))
+            return self._obs(), self._info(False)
+
+    class LShape:
+        control_mode, chunk_size = "receding", 1
+
+        def reset(self):
+            self.k = 0
+
+        def predict_action_chunk(self, obs):
+            a = np.zeros((1, 13), np.float32)
+            a[0, 5 if self.k < 20 else 6] = 1.0
+            self.k += 1
+            return a
+
+    rec = run_trial(FixedTarget(), LShape(), JOB, LoopSettings())
+    assert rec["success"] and rec["steps"] == 35 and rec["duration_s"] == pytest.approx(3.5)
+    assert rec["path_length"] == pytest.approx(1.75)
+    assert rec["spl"] == pytest.approx(0.81624, abs=1e-5)
+    # MTD: the time-average of the distance over the 36 observed states (start + 35 steps)
+    d = [np.hypot(1 - 0.05 * k, 1.02) for k in range(20)] + [1.02 - 0.05 * j for j in range(16)]
+    assert rec["mean_target_distance"] == pytest.approx(np.mean(d))
