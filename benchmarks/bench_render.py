@@ -190,6 +190,27 @@ def bench(
         return _median_rates(fns, frames, repeats)
 
 
+def merge_gain(task_id: str, frames: int, repeats: int) -> str:
+    """CPU ms per step (two 128^2 cameras, RGB + depth) of a task world before / after merging every
+    mergeable static geom (an upper bound: a scene should merge only geoms it never moves)."""
+    from usim.render import merge_static_geoms
+
+    model, data, cams, env = task_world(task_id)
+    sim = env.unwrapped.sim
+    added = merge_static_geoms(sim.spec)
+    merged = sim.spec.compile()
+    merged_data = mujoco.MjData(merged)
+    merged_data.qpos[:] = data.qpos
+    mujoco.mj_forward(merged, merged_data)
+    out = []
+    for m, d in ((model, data), (merged, merged_data)):
+        with CameraRenderer(m, 128, 128) as r:
+            res = _median_rates({"x": lambda r=r, d=d: [r.render_raw(d, c) for c in cams]}, frames, repeats)
+            out.append((res["x"][1], r.scene.ngeom))
+    env.close()
+    return f"| {task_id} | {out[0][1]} -> {out[1][1]} | {len(added)} | {out[0][0]:.2f} -> {out[1][0]:.2f} |"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -198,6 +219,7 @@ def main() -> None:
     ap.add_argument("--tasks", nargs="*", default=[], help="also measure these usim task worlds")
     ap.add_argument("--sizes", type=int, nargs="+", default=[128, 224])
     ap.add_argument("--settings", nargs="+", default=["fast"], choices=list(SETTINGS))
+    ap.add_argument("--merge-tasks", nargs="*", default=[], help="CPU before/after merge_static_geoms")
     ap.add_argument(
         "--merge", type=int, default=0, help="also compare N static cylinders as N geoms vs one merged mesh"
     )
@@ -227,6 +249,11 @@ def main() -> None:
                 )
         if world[3] is not None:
             world[3].close()
+    if args.merge_tasks:
+        print("\n| task | drawn geoms | meshes added | CPU ms per step (2 x 128^2, RGB+depth) |")
+        print("|---|---|---|---|")
+        for task_id in args.merge_tasks:
+            print(merge_gain(task_id, args.frames, args.repeats), flush=True)
     print(f"load average at end {os.getloadavg()[0]:.2f}")
 
 
