@@ -250,7 +250,7 @@ class CameraRenderer:
         _, far = self.clip_planes()
         images: dict[str, np.ndarray] = {}
         for name in names:
-            rgb, depth = self.render_raw(data, name)
+            rgb, depth = self.render_raw(data, name, depth=water is not None)
             if water is None:
                 images[name] = rgb
                 continue
