@@ -257,7 +257,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = parse_overrides(ServerConfig, sys.argv[1:] if argv is None else argv)
         if cfg.policy == "expert":
             raise ConfigError(
-                "the expert needs the env's ground truth and cannot be served; use policy=expert"
+                "the expert needs the env's ground truth and cannot be served; "
+                "run `python -m sim_eval policy=expert` instead"
             )
         policy = build_policy(cfg.policy, device=cfg.device, expert_factory=cfg.expert_factory)
     except ConfigError as err:
