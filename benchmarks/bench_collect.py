@@ -60,30 +60,41 @@ def run(source: str, workers: int, size: int, episodes: int, seconds: float, tas
         result = collect(parse_overrides(args))
         wall = time.perf_counter() - t0
         frames = sum(r.num_frames for r in result.kept)
-        return {"frames": frames, "sustained": result.frames_per_s, "end_to_end": frames / wall, "wall": wall}
+        cpu_ms = 1000 * result.cpu_s_this_run / max(result.frames_this_run, 1)
+        return {
+            "frames": frames,
+            "sustained": result.frames_per_s,
+            "end_to_end": frames / wall,
+            "wall": wall,
+            "cpu_ms": cpu_ms,
+        }
     finally:
         shutil.rmtree(out, ignore_errors=True)
 
 
-def source_only(source: str, size: int, episodes: int, seconds: float, tasks: list[str]) -> float:
-    """Simulate + render alone (frames dropped on the floor), one process: what the collector adds is the
-    difference to the 1-worker row. Env construction is excluded, as in the sustained rate."""
+def source_only(
+    source: str, size: int, episodes: int, seconds: float, tasks: list[str]
+) -> tuple[float, float]:
+    """Simulate + render + expert alone (frames dropped on the floor), one process -> (frames/s, CPU ms per
+    frame). What the collector adds is the difference to the 1-worker row."""
     from usim.collect.source import make_source
     from usim.seeds import collection_seed
 
     src = make_source(source, size)
     count = [0]
-    total = 0.0
+
+    def on_frame(_frame) -> None:
+        count[0] += 1
+
+    total = cpu = 0.0
     for task in tasks:
-        src.run_episode(task, collection_seed(task, 999), lambda f: None, 0.2)  # build the env, warm up
         for i in range(episodes):
-            t0 = time.perf_counter()
-            src.run_episode(
-                task, collection_seed(task, i), lambda f: count.__setitem__(0, count[0] + 1), seconds
-            )
+            t0, c0 = time.perf_counter(), time.process_time()
+            src.run_episode(task, collection_seed(task, i), on_frame, seconds)
             total += time.perf_counter() - t0
+            cpu += time.process_time() - c0
     src.close()
-    return count[0] / total
+    return count[0] / total, 1000 * cpu / count[0]
 
 
 def main() -> None:
@@ -103,21 +114,36 @@ def main() -> None:
         runs = [run(a.source, w, a.size, a.episodes, a.seconds, tasks) for _ in range(a.repeats)]
         sustained = statistics.median(r["sustained"] for r in runs)
         e2e = statistics.median(r["end_to_end"] for r in runs)
-        rows.append((w, runs[0]["frames"], sustained, e2e, statistics.median(r["wall"] for r in runs)))
+        cpu_ms = statistics.median(r["cpu_ms"] for r in runs)
+        rows.append(
+            (w, runs[0]["frames"], sustained, e2e, statistics.median(r["wall"] for r in runs), cpu_ms)
+        )
     base = rows[0][2]
-    alone = source_only(a.source, a.size, a.episodes, a.seconds, tasks)
+    alone, alone_cpu = source_only(a.source, a.size, a.episodes, a.seconds, tasks)
     header = (
-        "| workers | frames | sustained frames/s | end-to-end frames/s | wall s | vs 1 worker | usim_full |"
+        "| workers | frames | sustained frames/s | end-to-end frames/s | wall s | vs 1 worker"
+        " | usim_full at sustained | CPU ms/frame | 2 idle cores, projected |"
     )
     print("\n" + header)
-    print("|---|---|---|---|---|---|---|")
-    for w, frames, sustained, e2e, wall in rows:
+    print("|---|---|---|---|---|---|---|---|---|")
+    for w, frames, sustained, e2e, wall, cpu_ms in rows:
         hours = PAPER_FRAMES / sustained / 3600
         ratio = sustained / base
-        print(f"| {w} | {frames} | {sustained:.1f} | {e2e:.1f} | {wall:.1f} | {ratio:.2f}x | {hours:.1f} h |")
-    print(f"| source alone (simulate + render, 1 process, nothing written) | | {alone:.1f} | | | | |")
+        idle = 2000 / cpu_ms
+        print(
+            f"| {w} | {frames} | {sustained:.1f} | {e2e:.1f} | {wall:.1f} | {ratio:.2f}x | {hours:.1f} h "
+            f"| {cpu_ms:.1f} | {idle:.0f} frames/s ({PAPER_FRAMES / idle / 3600:.1f} h) |"
+        )
+    print(
+        f"| source alone (simulate + render + expert, 1 process, nothing written) | | {alone:.1f} | | | | "
+        f"| {alone_cpu:.1f} | {2000 / alone_cpu:.0f} frames/s |"
+    )
     best = max(r[2] for r in rows)
     verdict = "meets" if best >= TARGET_FPS else "misses"
+    print(
+        f"load average now {os.getloadavg()[0]:.1f}. 'projected' = 2 cores / CPU time per frame: the rate on"
+        " an otherwise idle 2-core machine if two workers overlap perfectly (spawned rows include start-up)."
+    )
     print(
         f"\nbest sustained {best:.1f} frames/s {verdict} the {TARGET_FPS:.0f} frames/s target (905K in 3 h)"
     )

@@ -7,6 +7,7 @@ import json
 import multiprocessing as mp
 import os
 import queue
+import resource
 import shutil
 import sys
 import time
@@ -45,7 +46,9 @@ class CollectResult:
     merged: bool
     records: list[EpisodeRecord]  # every committed attempt (all shards)
     kept: list[EpisodeRecord]  # merged dataset, in episode_index order (empty until merged)
-    frames_per_s: float  # this run's collection rate
+    frames_per_s: float  # this run's collection rate (from the first frame on)
+    frames_this_run: int = 0
+    cpu_s_this_run: float = 0.0  # CPU seconds of the workers (spawned: their start-up included)
 
 
 def _fingerprint(cfg: CollectConfig, plan: dict[str, int]) -> dict:
@@ -102,8 +105,19 @@ def _progress(total: int, enabled: bool) -> tqdm:
     return tqdm(total=total, unit="ep", disable=not enabled, dynamic_ncols=True, desc="collect")
 
 
-def _run_workers(cfg: CollectConfig, segments_dir: Path, todo: list[tuple[str, int, int]]) -> float:
-    """Run ``todo`` over ``cfg.workers`` workers; returns frames/s. Raises WriteError / RuntimeError."""
+def _cpu_seconds(who: int) -> float:
+    usage = resource.getrusage(who)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _run_workers(
+    cfg: CollectConfig, segments_dir: Path, todo: list[tuple[str, int, int]]
+) -> tuple[float, int, float]:
+    """Run ``todo`` over ``cfg.workers`` workers -> (frames/s, frames, worker CPU s).
+
+    Raises WriteError / RuntimeError."""
+    who = resource.RUSAGE_SELF if cfg.workers == 1 else resource.RUSAGE_CHILDREN
+    cpu0 = _cpu_seconds(who)
     run_id = time.strftime("%Y%m%d%H%M%S") + f"-{os.getpid()}"
     bar = _progress(len(todo), cfg.progress)
     frames = 0
@@ -134,7 +148,8 @@ def _run_workers(cfg: CollectConfig, segments_dir: Path, todo: list[tuple[str, i
     finally:
         bar.close()
     end = time.perf_counter()
-    return rate(end) if first and end - first[0] > 1.0 else frames / max(end - t0, 1e-9)
+    fps = rate(end) if first and end - first[0] > 1.0 else frames / max(end - t0, 1e-9)
+    return fps, frames, _cpu_seconds(who) - cpu0
 
 
 def _run_spawned(cfg, segments_dir: Path, run_id: str, todo, on_event) -> None:
@@ -228,10 +243,10 @@ def collect(cfg: CollectConfig, command: str = "") -> CollectResult:
         todo = [(j.task_id, j.index, attempts.get(j, 0)) for j in mine if j not in done]
         if len(todo) < len(mine):
             print(f"resuming: {len(mine) - len(todo)}/{len(mine)} episodes of this shard already done")
-        rate = 0.0
+        rate, n_frames, cpu_s = 0.0, 0, 0.0
         if todo:
             try:
-                rate = _run_workers(cfg, segments_dir, todo)
+                rate, n_frames, cpu_s = _run_workers(cfg, segments_dir, todo)
             except WriteError as err:
                 raise WriteError(
                     f"{err}\nThe unfinished segment was discarded; fix the cause (e.g. free disk space) and "
@@ -268,7 +283,7 @@ def collect(cfg: CollectConfig, command: str = "") -> CollectResult:
         if merged and not kept:
             plan_jobs = set(jobs)
             kept = [r for r in records if r.kept and r.job in plan_jobs]
-        return CollectResult(out, len(jobs), finished, merged, records, kept, rate)
+        return CollectResult(out, len(jobs), finished, merged, records, kept, rate, n_frames, cpu_s)
     finally:
         fcntl.flock(lock, fcntl.LOCK_UN)
         lock.close()
@@ -286,7 +301,8 @@ def summary(result: CollectResult) -> str:
         dropped_table(relevant),
     ]
     if result.frames_per_s:
-        lines.append(f"\nthis run: {result.frames_per_s:.1f} frames/s")
+        cpu_ms = 1000 * result.cpu_s_this_run / max(result.frames_this_run, 1)
+        lines.append(f"\nthis run: {result.frames_per_s:.1f} frames/s, {cpu_ms:.0f} CPU ms per frame")
     return "\n".join(lines)
 
 
