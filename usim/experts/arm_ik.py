@@ -90,10 +90,14 @@ class MujocoArmIK:
         iters: int = 30,
         tol: float = 2e-3,
         weights: np.ndarray | None = None,
+        rest: np.ndarray | None = None,
+        rest_weight: float = 0.0,
     ) -> IKResult:
         """Joint angles putting the tool site at ``target_world`` with the vehicle where ``qpos`` has it.
 
-        ``weights`` (3,) down-weights position axes (world frame) that matter less.
+        ``weights`` (3,) down-weights position axes (world frame) that matter less. ``rest`` with
+        ``rest_weight`` (m² per rad²) pulls the solution toward a preferred posture — it keeps a redundant or
+        near-singular arm from jumping between solutions from one control step to the next.
         """
         d, m = self.scratch, self.model
         d.qpos[:] = qpos
@@ -110,8 +114,13 @@ class MujocoArmIK:
                 return IKResult(q, err, True)
             mujoco.mj_jacSite(m, d, self._jacp, None, self.site_id)
             J = self._jacp[:, self.dofadr] * W[:, None]
-            JJt = J @ J.T + (self.damping**2) * np.eye(3)
-            dq = J.T @ np.linalg.solve(JJt, e)
+            if rest is None or rest_weight <= 0.0:
+                JJt = J @ J.T + (self.damping**2) * np.eye(3)
+                dq = J.T @ np.linalg.solve(JJt, e)
+            else:
+                n = len(q)
+                H = J.T @ J + (rest_weight + self.damping**2) * np.eye(n)
+                dq = np.linalg.solve(H, J.T @ e + rest_weight * (np.asarray(rest, float) - q))
             step = float(np.max(np.abs(dq)))
             if step > 0.3:
                 dq *= 0.3 / step

@@ -53,6 +53,7 @@ class Expert:
     velocity_gains: VelocityGains = VelocityGains()
     integral_gain: float = 20.0  # N per (m/s · s) of world velocity error
     bias_limit_n: float = 25.0
+    integrate_below_speed: float = 0.3  # m/s: the integral only runs while the set-point is this slow
     att_integral_gain: float = 8.0  # N·m per (rad · s) of roll/pitch
     att_bias_limit: float = 8.0  # N·m: the arm's moment with a held object stays below this
 
@@ -216,9 +217,13 @@ class Expert:
             -self.att_bias_limit,
             self.att_bias_limit,
         )
-        self._bias = np.clip(
-            self._bias + self.integral_gain * (v_des_w - v_w) * self.dt, -self.bias_limit_n, self.bias_limit_n
-        )
+        if np.linalg.norm(v_des_w) < self.integrate_below_speed:
+            # Station keeping and slow motion only: integrating transients (accelerating to cruise) winds up.
+            self._bias = np.clip(
+                self._bias + self.integral_gain * (v_des_w - v_w) * self.dt,
+                -self.bias_limit_n,
+                self.bias_limit_n,
+            )
 
     @staticmethod
     def _finish(a: np.ndarray) -> np.ndarray:

@@ -15,13 +15,16 @@ import numpy as np
 from usim.experts.arm_ik import MujocoArmIK
 from usim.experts.base import NO_SHIFT, Expert, GoalShift
 from usim.experts.control import wrap_angle, yaw_of, yaw_rotation
+from usim.experts.noise import NoiseConfig
 from usim.experts.task_view import TaskView
 
 ARM_IK_JOINTS = ["arm_yaw", "arm_shoulder", "arm_elbow"]
 GRASP_SITE = "grasp"
 READY_Q = np.array([0.0, 0.9, 0.7])  # forearm pointing down, jaws under the front of the hull
 FINGER_BEYOND_SITE = 0.032  # m, jaw tips below the grasp site (0.4 of the 8 cm finger)
+IK_REST = 2e-4  # m² per rad²: 1 cm of reach is worth ~0.7 rad of posture change
 ARM_TRIM = np.array([0.35, 0.5, 0.5])  # rad the IK may move each joint away from the ready pose
+BACKOFF_UP_M, BACKOFF_BACK_M = 0.35, 0.4  # after a failed grasp
 FLOOR_CLEARANCE = 0.008  # m kept between the jaw tips and the surface the object rests on
 
 
@@ -54,6 +57,9 @@ def grasp_plan_for(obj_name: str, pos: np.ndarray, R: np.ndarray) -> GraspPlan:
 class GraspExpert(Expert):
     """Pick the task's object and carry it to the task's relocation goal (or lift and hold it)."""
 
+    # Grasp episodes are short and half of them is delicate: perturb more often where it is allowed.
+    noise_config = NoiseConfig(rate_per_s=0.25, min_gap_s=1.5, start_quiet_s=1.0)
+
     hover_m = 0.35  # grasp site above the grasp point while aligning
     descend_speed = 0.12
     lift_m = 0.8
@@ -74,6 +80,7 @@ class GraspExpert(Expert):
         self.attempts = 0
         self.settle_s = 0.0
         self.close_hold = None
+        self.backoff_goal = None
         self.lift_z = None
         self.hold_goal = None
         self._site_offset = self.ik.site_position(self.sim.data.qpos, READY_Q)
@@ -182,18 +189,27 @@ class GraspExpert(Expert):
                 obj_pos, _ = self.sim.body_pose(f"obj_{self.obj}")
                 if np.linalg.norm((obj_pos - self.hold_goal)[:2]) < 0.15:
                     self._goto("release")
+        elif self.phase == "backoff":
+            self.jaws_open = True
+            if np.linalg.norm(self.backoff_goal - pos) < 0.1 or self.phase_s > 4.0:
+                self._goto("approach")
         elif self.phase == "release":
             self.jaws_open = True
 
     def _retry(self) -> None:
+        """Open, back off up and away (clear of the object and what it lies on), then align again."""
         self.attempts += 1
         self.jaws_open, self.q_arm = True, READY_Q.copy()
-        self._goto("align")
+        pos, R, _, _ = self._state
+        self.backoff_goal = pos + np.array([0.0, 0.0, BACKOFF_UP_M]) - BACKOFF_BACK_M * R[:, 0] * [1, 1, 0]
+        self._goto("backoff")
 
     def _solve_arm(self, target: np.ndarray) -> None:
         """Arm joints that put the grasp site on ``target``; the arm only trims the vehicle's residual error,
         so the solution stays within ``ARM_TRIM`` of the ready pose."""
-        res = self.ik.solve(self.sim.data.qpos, target, q0=self.q_arm, iters=20)
+        res = self.ik.solve(
+            self.sim.data.qpos, target, q0=self.q_arm, iters=20, rest=READY_Q, rest_weight=IK_REST
+        )
         self.q_arm = np.clip(res.q, READY_Q - ARM_TRIM, READY_Q + ARM_TRIM)
 
     def _roll_for(self, plan: GraspPlan, heading: float) -> float:
@@ -236,6 +252,8 @@ class GraspExpert(Expert):
                 v, r = self.goto_setpoints(
                     goal, heading, shift, cruise=0.25, face_goal_beyond=np.inf, k_pos=0.9, v_ff=ff
                 )
+        elif ph == "backoff":
+            v, r = self.goto_setpoints(self.backoff_goal, heading, shift, cruise=0.3, face_goal_beyond=np.inf)
         elif ph == "lift":
             goal = np.array([pos[0], pos[1], self.lift_z])
             v, r = self.goto_setpoints(goal, heading, shift, cruise=0.3, face_goal_beyond=np.inf, vz_max=0.25)
@@ -250,10 +268,12 @@ class GraspExpert(Expert):
         return a
 
     def perturbable(self) -> bool:
-        return self.phase in ("approach", "align", "lift", "relocate")
+        if self.phase == "descend":  # small pushes while the jaws are still well above the object
+            return self.depth_offset > 0.15
+        return self.phase in ("approach", "align", "backoff", "lift", "relocate")
 
     def perturbation_scale(self) -> float:
-        return {"align": 0.3, "lift": 0.3, "relocate": 0.6}.get(self.phase, 1.0)
+        return {"align": 0.3, "descend": 0.12, "lift": 0.3, "relocate": 0.6}.get(self.phase, 1.0)
 
 
 class TransportExpert(GraspExpert):

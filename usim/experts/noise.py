@@ -23,6 +23,7 @@ import numpy as np
 class NoiseConfig:
     rate_per_s: float = 0.12  # expected perturbation starts per second of eligible time
     min_gap_s: float = 2.5  # quiet time after a perturbation (lets the recovery show in the data)
+    start_quiet_s: float = 2.0  # no perturbation in the first seconds of an episode
     p_false_target: float = 0.5  # share of perturbations that are false targets (rest: command noise)
     command_duration_s: tuple[float, float] = (0.8, 2.0)
     command_std: float = 0.35  # stationary std of the OU offset on thruster commands
@@ -51,14 +52,14 @@ class NoiseInjector:
         self.dt = dt
         self.rng = np.random.default_rng(seed)
         self.active: Perturbation | None = None
-        self._quiet_s = cfg.min_gap_s  # no perturbation in the first seconds of an episode
+        self._quiet_s = cfg.start_quiet_s
         self.count = 0
 
     def reset(self, seed: int | None = None) -> None:
         if seed is not None:
             self.rng = np.random.default_rng(seed)
         self.active = None
-        self._quiet_s = self.cfg.min_gap_s
+        self._quiet_s = self.cfg.start_quiet_s
         self.count = 0
 
     def step(self, eligible: bool, scale: float = 1.0) -> Perturbation | None:
