@@ -55,6 +55,7 @@ class ServerConfig:
     port: int = 5555
     device: str = "cpu"
     max_request_mb: float = 64.0
+    max_batch: int = 32  # get_action requests answered by one batched inference
     expert_factory: str = "usim.experts:make_expert"
 
 

@@ -2,7 +2,8 @@
 
     python -m sim_eval.server policy=<checkpoint dir> port=5555 [host=127.0.0.1]
 
-Request: msgpack ``{"endpoint": name, "data": {...}}``; reply ``{"ok": true, "result": ...}`` or
+Requests from many clients are batched (``PolicyServer``). Request: msgpack
+``{"endpoint": name, "data": {...}}``; reply ``{"ok": true, "result": ...}`` or
 ``{"ok": false, "error": "..."}``. Endpoints: ``ping`` (policy metadata), ``get_action`` (one observation ->
 ``{"actions": (H, 13)}``), ``reset``, ``kill``. numpy arrays travel as ``{"__ndarray__": true, "dtype",
 "shape", "data": bytes}`` (only plain numeric/bool dtypes are accepted, never object arrays). A malformed
@@ -79,16 +80,59 @@ def policy_metadata(policy: Any) -> dict[str, Any]:
     }
 
 
-class PolicyServer:
-    """Serves ``policy`` on ``tcp://host:port`` until ``stop()``, a ``kill`` request, or ``max_requests``."""
+def predict_many(policy: Any, observations: list[dict]) -> list[np.ndarray]:
+    """Chunks for several observations, in one batched forward pass where the policy allows it.
 
-    def __init__(self, policy: Any, host: str = "127.0.0.1", port: int = 5555, max_request_mb: float = 64.0):
+    A policy may offer ``predict_action_chunks(list) -> (B, H, 13)``; a u0 ``BasePolicy`` is batched
+    through its own pieces (``u0.processor.to_batch`` per observation, ``sample_actions``, the normaliser),
+    exactly as its ``predict_action_chunk`` does for one. Anything else is called once per observation.
+    """
+    if len(observations) > 1 and hasattr(policy, "predict_action_chunks"):
+        return list(np.asarray(policy.predict_action_chunks(observations), np.float32))
+    if len(observations) > 1 and all(
+        hasattr(policy, a) for a in ("sample_actions", "normalizer", "action_key")
+    ):
+        import torch
+
+        from u0.processor import to_batch
+
+        batches = [to_batch(o) for o in observations]
+        merged: dict[str, Any] = {}
+        for key, first in batches[0].items():
+            if isinstance(first, torch.Tensor):
+                merged[key] = torch.cat([b[key] for b in batches])
+            else:
+                merged[key] = [x for b in batches for x in b[key]]
+        with torch.no_grad():
+            actions = policy.normalizer.unnormalize(policy.action_key, policy.sample_actions(merged).float())
+        return list(actions.cpu().numpy().astype(np.float32))
+    return [np.asarray(policy.predict_action_chunk(o), np.float32) for o in observations]
+
+
+class PolicyServer:
+    """Serves ``policy`` on ``tcp://host:port`` until ``stop()``, a ``kill`` request, or ``max_requests``.
+
+    A ROUTER socket (REQ clients need nothing else): every ``get_action`` request waiting when the server
+    turns to its queue — at most ``max_batch`` — is answered from one batched inference, so N simulator
+    workers cost far fewer than N forward passes. If a batch fails, its requests are retried one by one
+    so that one bad observation gets the error and the others their actions.
+    """
+
+    def __init__(
+        self,
+        policy: Any,
+        host: str = "127.0.0.1",
+        port: int = 5555,
+        max_request_mb: float = 64.0,
+        max_batch: int = 32,
+    ):
         if getattr(policy, "needs_ground_truth", False):
             raise ValueError("a ground-truth (expert) policy needs the env and cannot be served")
         self.policy = policy
         self.max_request_bytes = int(max_request_mb * 2**20)
+        self.max_batch = max(1, int(max_batch))
         self._ctx = zmq.Context.instance()
-        self._sock = self._ctx.socket(zmq.REP)
+        self._sock = self._ctx.socket(zmq.ROUTER)
         self._sock.setsockopt(zmq.LINGER, 0)
         # A hard guard far above the soft limit: zmq drops such a peer rather than buffer it.
         self._sock.setsockopt(zmq.MAXMSGSIZE, 4 * self.max_request_bytes)
@@ -102,53 +146,86 @@ class PolicyServer:
         self.requests = 0
         self.errors = 0
         self.infer_s = 0.0
+        self.batch_sizes: list[int] = []  # of every get_action inference, for tests and benchmarks
 
     def stop(self) -> None:
         self._stop.set()
 
+    def _parse(self, message: bytes) -> tuple[str, dict]:
+        if len(message) > self.max_request_bytes:
+            raise ProtocolError(f"request of {len(message)} bytes exceeds the {self.max_request_bytes} limit")
+        try:
+            request = unpackb(message)
+        except ProtocolError:
+            raise
+        except Exception as err:
+            raise ProtocolError(f"request is not valid msgpack: {type(err).__name__}: {err}") from None
+        if not isinstance(request, dict) or not isinstance(request.get("endpoint"), str):
+            raise ProtocolError('request must be a map with a string "endpoint"')
+        endpoint, data = request["endpoint"], request.get("data") or {}
+        if not isinstance(data, dict):
+            raise ProtocolError('"data" must be a map')
+        if endpoint not in ENDPOINTS:
+            raise ProtocolError(f"unknown endpoint {endpoint!r}; valid: {', '.join(ENDPOINTS)}")
+        if endpoint == "get_action" and "observation.state" not in data:
+            raise ProtocolError('get_action needs an observation with "observation.state"')
+        return endpoint, data
+
+    def _error(self, err: Exception) -> dict[str, Any]:
+        self.errors += 1
+        if isinstance(err, ProtocolError):
+            return {"ok": False, "error": str(err)}
+        # the policy itself failed on this input; keep serving
+        return {"ok": False, "error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc()}
+
+    def handle_many(self, messages: list[bytes]) -> list[dict[str, Any]]:
+        """Requests -> replies, in order (never raises); the ``get_action`` ones share one inference."""
+        replies: list[dict[str, Any] | None] = [None] * len(messages)
+        infer: list[tuple[int, dict]] = []
+        for i, message in enumerate(messages):
+            try:
+                endpoint, data = self._parse(message)
+                if endpoint == "get_action":
+                    infer.append((i, data))
+                elif endpoint == "ping":
+                    replies[i] = {"ok": True, "result": policy_metadata(self.policy)}
+                elif endpoint == "reset":
+                    self.policy.reset()
+                    replies[i] = {"ok": True, "result": {}}
+                else:  # kill
+                    self._stop.set()
+                    replies[i] = {"ok": True, "result": {}}
+            except Exception as err:
+                replies[i] = self._error(err)
+        if infer:
+            t0 = time.perf_counter()
+            try:
+                chunks = predict_many(self.policy, [d for _, d in infer])
+                self.batch_sizes.append(len(infer))
+                for (i, _), chunk in zip(infer, chunks, strict=True):
+                    replies[i] = {"ok": True, "result": {"actions": chunk}}
+            except Exception:
+                for i, data in infer:  # isolate the observation that failed
+                    try:
+                        replies[i] = {"ok": True, "result": {"actions": predict_many(self.policy, [data])[0]}}
+                        self.batch_sizes.append(1)
+                    except Exception as err:
+                        replies[i] = self._error(err)
+            self.infer_s += time.perf_counter() - t0
+        return replies  # type: ignore[return-value]
+
     def handle(self, message: bytes) -> dict[str, Any]:
         """One request -> one reply dict (never raises)."""
-        try:
-            if len(message) > self.max_request_bytes:
-                raise ProtocolError(
-                    f"request of {len(message)} bytes exceeds the {self.max_request_bytes} limit"
-                )
-            try:
-                request = unpackb(message)
-            except ProtocolError:
-                raise
-            except Exception as err:
-                raise ProtocolError(f"request is not valid msgpack: {type(err).__name__}: {err}") from None
-            if not isinstance(request, dict) or not isinstance(request.get("endpoint"), str):
-                raise ProtocolError('request must be a map with a string "endpoint"')
-            endpoint, data = request["endpoint"], request.get("data") or {}
-            if not isinstance(data, dict):
-                raise ProtocolError('"data" must be a map')
-            if endpoint == "ping":
-                return {"ok": True, "result": policy_metadata(self.policy)}
-            if endpoint == "get_action":
-                return {"ok": True, "result": {"actions": self._infer(data)}}
-            if endpoint == "reset":
-                self.policy.reset()
-                return {"ok": True, "result": {}}
-            if endpoint == "kill":
-                self._stop.set()
-                return {"ok": True, "result": {}}
-            raise ProtocolError(f"unknown endpoint {endpoint!r}; valid: {', '.join(ENDPOINTS)}")
-        except ProtocolError as err:
-            self.errors += 1
-            return {"ok": False, "error": str(err)}
-        except Exception as err:  # the policy itself failed on this input; keep serving
-            self.errors += 1
-            return {"ok": False, "error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc()}
+        return self.handle_many([message])[0]
 
-    def _infer(self, obs: dict) -> np.ndarray:
-        if "observation.state" not in obs:
-            raise ProtocolError('get_action needs an observation with "observation.state"')
-        t0 = time.perf_counter()
-        actions = np.asarray(self.policy.predict_action_chunk(obs), np.float32)
-        self.infer_s += time.perf_counter() - t0
-        return actions
+    def _drain(self) -> list[list[bytes]]:
+        frames = []
+        while len(frames) < self.max_batch:
+            try:
+                frames.append(self._sock.recv_multipart(zmq.NOBLOCK))
+            except zmq.Again:
+                break
+        return frames
 
     def serve(self, max_requests: int | None = None, poll_ms: int = 100) -> None:
         poller = zmq.Poller()
@@ -157,13 +234,19 @@ class PolicyServer:
             while not self._stop.is_set() and (max_requests is None or self.requests < max_requests):
                 if not dict(poller.poll(poll_ms)):
                     continue
-                message = self._sock.recv()
-                self.requests += 1
-                reply = self.handle(message)
-                try:
-                    self._sock.send(packb(reply))
-                except TypeError as err:  # an unencodable result: still answer
-                    self._sock.send(packb({"ok": False, "error": f"cannot encode reply: {err}"}))
+                envelopes, messages = [], []
+                for frames in self._drain():
+                    if len(frames) < 2:  # not a REQ envelope: nobody to answer
+                        continue
+                    envelopes.append(frames[:-1])  # identity (+ REQ's empty delimiter)
+                    messages.append(frames[-1])
+                self.requests += len(messages)
+                for envelope, reply in zip(envelopes, self.handle_many(messages), strict=True):
+                    try:
+                        payload = packb(reply)
+                    except TypeError as err:  # an unencodable result: still answer
+                        payload = packb({"ok": False, "error": f"cannot encode reply: {err}"})
+                    self._sock.send_multipart([*envelope, payload])
         finally:
             self._sock.close(0)
 
@@ -264,7 +347,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    server = PolicyServer(policy, cfg.host, cfg.port, cfg.max_request_mb)
+    server = PolicyServer(policy, cfg.host, cfg.port, cfg.max_request_mb, cfg.max_batch)
     print(f"sim_eval.server: serving {cfg.policy} on {server.address}", file=sys.stderr, flush=True)
     try:
         server.serve()

@@ -157,3 +157,54 @@ def test_tiny_u0_checkpoint_served_over_loopback(tmp_path):
         srv.stop()
         thread.join(5)
     assert not thread.is_alive()
+
+
+def test_concurrent_clients_are_batched_and_each_gets_its_own_actions():
+    import time
+
+    class SlowBatched(ToyPolicy):
+        def predict_action_chunks(self, observations):
+            time.sleep(0.2)  # a slow forward pass: the other clients' requests queue up meanwhile
+            return np.stack([self.predict_action_chunk(o) for o in observations])
+
+    srv, thread, address = _start(SlowBatched())
+    answers: dict[int, list[float]] = {}
+
+    def client_loop(cid: int):
+        client = PolicyClient(address, timeout_s=30)
+        try:
+            got = []
+            for _ in range(3):
+                obs = {"observation.state": np.zeros(29, np.float32), "task": "x"}
+                obs["observation.state"][3] = cid  # ToyPolicy echoes state[3] / 100 in action[0]
+                got.append(float(client.predict_action_chunk(obs)[0, 0]) * 100)
+            answers[cid] = got
+        finally:
+            client.close()
+
+    threads = [threading.Thread(target=client_loop, args=(c,)) for c in range(4)]
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(60)
+    finally:
+        srv.stop()
+        thread.join(5)
+    assert not thread.is_alive()
+    assert {c: [round(v) for v in vals] for c, vals in answers.items()} == {c: [c, c, c] for c in range(4)}
+    assert sum(srv.batch_sizes) == 12 and max(srv.batch_sizes) > 1  # fewer forward passes than requests
+
+
+def test_batched_u0_inference_through_its_own_pieces(tmp_path):
+    from sim_eval.policies import build_policy
+    from sim_eval.server import predict_many
+    from sim_eval.testing import tiny_u0_checkpoint
+
+    tiny_u0_checkpoint(tmp_path / "ck")
+    policy = build_policy(str(tmp_path / "ck"))
+    env = ToyEnv("ToyPick-A")
+    obs = [env.reset(seed=s)[0] for s in range(3)]
+    chunks = predict_many(policy, obs)
+    assert len(chunks) == 3 and all(c.shape == (16, 13) for c in chunks)
+    assert all(np.isfinite(c).all() for c in chunks)
