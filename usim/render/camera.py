@@ -138,6 +138,12 @@ class CameraRenderer:
             model.vis.global_.offheight = self.height
         self._gl = None
         self._ctx = None
+        backend = getattr(mujoco.GLContext, "__module__", "")
+        if backend.endswith("glfw") and not os.environ.get("DISPLAY"):
+            raise RuntimeError(
+                "mujoco picked the GLFW (windowed) backend and there is no display: set MUJOCO_GL=egl in "
+                "the environment before mujoco is first imported (usim.render sets it only if imported first)"
+            )
         self._gl = mujoco.GLContext(self.width, self.height)
         self._gl.make_current()
         # Read once when the context is made, so set here and restored right after (the model is not
