@@ -22,7 +22,8 @@ ARM_IK_JOINTS = ["arm_yaw", "arm_shoulder", "arm_elbow"]
 GRASP_SITE = "grasp"
 READY_Q = np.array([0.0, 0.9, 0.7])  # forearm pointing down, jaws under the front of the hull
 FINGER_BEYOND_SITE = 0.032  # m, jaw tips below the grasp site (0.4 of the 8 cm finger)
-IK_REST = 2e-4  # m² per rad²: 1 cm of reach is worth ~0.7 rad of posture change
+IK_REST = 1e-3  # m² per rad²: 1 cm of reach is worth ~0.3 rad of posture change
+DESCEND_MAX_OFFSET_M = 0.025  # horizontal jaw offset above which the descent pauses
 ARM_TRIM = np.array([0.35, 0.5, 0.5])  # rad the IK may move each joint away from the ready pose
 BACKOFF_UP_M, BACKOFF_BACK_M = 0.35, 0.4  # after a failed grasp
 FLOOR_CLEARANCE = 0.008  # m kept between the jaw tips and the surface the object rests on
@@ -80,6 +81,7 @@ class GraspExpert(Expert):
         self.attempts = 0
         self.settle_s = 0.0
         self.close_hold = None
+        self._lowering = False
         self.backoff_goal = None
         self.lift_z = None
         self.hold_goal = None
@@ -148,10 +150,14 @@ class GraspExpert(Expert):
                     self._goto("descend")
         elif self.phase == "descend":
             self.roll = self._roll_for(plan, yaw + self.q_arm[0])
-            self.depth_offset = max(0.0, self.depth_offset - self.descend_speed * self.dt)
-            self._solve_arm(plan.point + [0.0, 0.0, self.depth_offset])
             site = self.sim.grasp_point()
             err = site - plan.point
+            # Lower only while the jaws are over the object (and not being pushed off it): descending
+            # while displaced is how a jaw lands on the object's top and knocks it over.
+            self._lowering = np.linalg.norm(err[:2]) < DESCEND_MAX_OFFSET_M and self.perturbation is None
+            if self._lowering:
+                self.depth_offset = max(0.0, self.depth_offset - self.descend_speed * self.dt)
+            self._solve_arm(plan.point + [0.0, 0.0, self.depth_offset])
             if self.depth_offset <= 0.0:
                 self.settle_s += self.dt
                 still = (
@@ -164,6 +170,8 @@ class GraspExpert(Expert):
                     self._goto("close")
                 elif self.settle_s > 3.0:
                     self._retry()
+            elif self.phase_s > 15.0:
+                self._retry()
             else:
                 self.settle_s = 0.0
         elif self.phase == "close":
@@ -245,7 +253,7 @@ class GraspExpert(Expert):
                 v, r = self.goto_setpoints(goal, heading, shift, cruise=self.cruise, face_goal_beyond=1.2)
             else:
                 ff = None
-                if ph == "descend" and self.depth_offset > 0.0:
+                if ph == "descend" and self.depth_offset > 0.0 and self._lowering:
                     ff = np.array(
                         [0.0, 0.0, -self.descend_speed * min(1.0, self.depth_offset / 0.05)]
                     )  # no lag behind the lowering set-point
