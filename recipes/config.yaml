@@ -27,6 +27,7 @@ data:
   video_backend: pyav          # pyav decodes safely in DataLoader workers (REFERENCE §9)
   num_workers: 2
   worker_start_method: forkserver   # never fork after decoding video in the main process
+  cache_items: false           # keep decoded items in memory (small datasets read many times)
 
 train:
   steps: 1000

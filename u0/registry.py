@@ -24,7 +24,11 @@ _BUILTIN_MODULES = (
     "u0.policy",
     "baselines",
 )
+# Heavy plug-in packages (their imports pull timm, wandb, ...): imported only when a name is not found
+# among the lighter built-ins, or when the full list is asked for.
+_LATE_MODULES = ("baselines",)
 _builtins_loaded = False
+_late_loaded = False
 
 
 def _check_kind(kind: str) -> None:
@@ -46,18 +50,28 @@ def register(kind: str, name: str) -> Callable[[Callable[..., Any]], Callable[..
     return deco
 
 
-def load_builtins() -> None:
-    """Import the modules that register the built-in parts (idempotent)."""
-    global _builtins_loaded
-    if _builtins_loaded:
-        return
-    _builtins_loaded = True
-    for module in _BUILTIN_MODULES:
+def _import_all(modules) -> None:
+    for module in modules:
         try:
             importlib.import_module(module)
         except ModuleNotFoundError as err:  # a part package not written yet must not break the rest
             if err.name != module:
                 raise
+
+
+def load_builtins(include_late: bool = True) -> None:
+    """Import the modules that register the built-in parts (idempotent).
+
+    ``include_late=False`` skips the heavy plug-in packages (``baselines``) so that building a U0 part
+    does not pay for importing every baseline.
+    """
+    global _builtins_loaded, _late_loaded
+    if not _builtins_loaded:
+        _builtins_loaded = True
+        _import_all(m for m in _BUILTIN_MODULES if m not in _LATE_MODULES)
+    if include_late and not _late_loaded:
+        _late_loaded = True
+        _import_all(_LATE_MODULES)
 
 
 def available(kind: str) -> list[str]:
@@ -70,7 +84,9 @@ def available(kind: str) -> list[str]:
 def get(kind: str, name: str) -> Callable[..., Any]:
     """The registered class/factory; unknown names raise a ``KeyError`` listing the valid ones."""
     _check_kind(kind)
-    load_builtins()
+    load_builtins(include_late=False)
+    if name not in _REGISTRY[kind]:
+        load_builtins()
     try:
         return _REGISTRY[kind][name]
     except KeyError:

@@ -109,11 +109,13 @@ def write_synthetic_dataset(
     test_episodes: tuple[int, ...] | None = None,
     repo_id: str = "usim/synthetic",
     vcodec: str = "h264",
+    drop_features: tuple[str, ...] = (),
 ) -> Path:
     """Write a synthetic USIM dataset at ``root`` (must not exist) and return the path.
 
     Files: lerobot v3 dataset + ``meta/split.json`` + ``meta/usim_episodes.jsonl`` + ``meta/modality.json``.
-    ``test_episodes`` defaults to the last episode.
+    ``test_episodes`` defaults to the last episode; ``drop_features`` leaves features out (to test the
+    error a recipe gives on an incomplete dataset).
     """
     from lerobot.configs.video import RGBEncoderConfig
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -122,7 +124,7 @@ def write_synthetic_dataset(
     ds = LeRobotDataset.create(
         repo_id=repo_id,
         fps=FPS,
-        features=usim_features(image_size),
+        features={k: v for k, v in usim_features(image_size).items() if k not in drop_features},
         root=root,
         robot_type="bluerov2_heavy_alpha5",
         use_videos=True,
@@ -132,17 +134,16 @@ def write_synthetic_dataset(
     for index in range(num_episodes):
         ep = make_episode(index, episode_length, image_size)
         for k in range(episode_length):
-            ds.add_frame(
-                {
-                    "observation.images.ego": ep.ego[k],
-                    "observation.images.wrist": ep.wrist[k],
-                    "observation.state": ep.state[k],
-                    "action": ep.action[k],
-                    "action_executed": ep.action_executed[k],
-                    "observation.target_pose": ep.target_pose[k],
-                    "task": ep.task,
-                }
-            )
+            frame = {
+                "observation.images.ego": ep.ego[k],
+                "observation.images.wrist": ep.wrist[k],
+                "observation.state": ep.state[k],
+                "action": ep.action[k],
+                "action_executed": ep.action_executed[k],
+                "observation.target_pose": ep.target_pose[k],
+                "task": ep.task,
+            }
+            ds.add_frame({k: v for k, v in frame.items() if k not in drop_features})
         ds.save_episode()
         episodes_meta.append(
             {
@@ -173,3 +174,33 @@ def write_synthetic_dataset(
     }
     (root / "meta" / "modality.json").write_text(json.dumps(modality, indent=1))
     return root
+
+
+RECIPES_DIR = Path(__file__).resolve().parents[1] / "recipes"
+
+
+def compose_recipe(recipe: str, overrides: list[str] | tuple[str, ...] = ()):
+    """The resolved Hydra config ``train.py recipe=<recipe> <overrides>`` would run (no app launched)."""
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(RECIPES_DIR), version_base=None):
+        return compose("config", overrides=[f"recipe={recipe}", *overrides])
+
+
+def policy_config(recipe: str = "u0_tiny", overrides: list[str] | tuple[str, ...] = ()) -> dict:
+    """The recipe's ``policy`` section as a plain dict (``kind`` included)."""
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(compose_recipe(recipe, overrides).policy, resolve=True)
+
+
+def synthetic_observation(index: int = 0, frame: int = 0, image_size: int = 32, stereo: bool = False) -> dict:
+    """One unbatched env-style observation taken from synthetic episode ``index`` (DESIGN.md keys)."""
+    ep = make_episode(index, max(frame + 1, 24), image_size)
+    a, b = ("left", "right") if stereo else ("ego", "wrist")
+    return {
+        f"observation.images.{a}": ep.ego[frame],
+        f"observation.images.{b}": ep.wrist[frame],
+        "observation.state": ep.state[frame],
+        "task": ep.task,
+    }

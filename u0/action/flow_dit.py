@@ -203,6 +203,10 @@ class FlowMatchingActionExpert(nn.Module):
         )
         self.future_tokens = nn.Embedding(cfg.num_future_tokens, d)
         self.position_embedding = nn.Embedding(cfg.max_seq_len, d)
+        # Small learned embeddings (GPT-style std 0.02) so that, from a random init, positions do not
+        # drown the action signal (nn.Embedding's default is N(0, 1)).
+        nn.init.normal_(self.future_tokens.weight, std=0.02)
+        nn.init.normal_(self.position_embedding.weight, std=0.02)
         self.vlln = nn.LayerNorm(cfg.backbone_dim)
         self.vl_self_attention = VLSelfAttention(
             cfg.backbone_dim,
@@ -211,14 +215,17 @@ class FlowMatchingActionExpert(nn.Module):
             cfg.vl_head_dim,
             cfg.dropout,
         )
-        self.beta = torch.distributions.Beta(cfg.noise_beta_alpha, cfg.noise_beta_beta)
 
     def encode_context(self, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """Backbone tokens -> LayerNorm -> VL self-attention (shared by the DiT and the CAP head)."""
         return self.vl_self_attention(self.vlln(features), mask)
 
     def sample_tau(self, batch: int, device) -> torch.Tensor:
-        b = self.beta.sample((batch,)).to(device)
+        beta = torch.distributions.Beta(
+            torch.tensor(self.cfg.noise_beta_alpha, device="cpu"),
+            torch.tensor(self.cfg.noise_beta_beta, device="cpu"),
+        )
+        b = beta.sample((batch,)).to(device)  # drawn on the CPU generator: identical on every device
         return (self.cfg.noise_s - b) / self.cfg.noise_s
 
     def velocity(self, x_tau, tau, state_token, context, context_mask, cat_ids):

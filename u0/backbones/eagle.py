@@ -157,7 +157,9 @@ class EagleBackbone(Backbone):
 
 # ---- GR00T N1.5 checkpoint loading ---------------------------------------------------------------
 # Key prefixes in GR00T N1.5's model-*.safetensors -> this module's names.
+# (transformers 5's SiglipVisionModel has no inner ``vision_model``; older exports nest it once more.)
 GROOT_BACKBONE_PREFIXES = {
+    "backbone.eagle_model.vision_model.vision_model.": "vision_model.",
     "backbone.eagle_model.vision_model.": "vision_model.",
     "backbone.eagle_model.mlp1.": "mlp1.",
     "backbone.eagle_model.language_model.model.": "language_model.",
@@ -180,9 +182,10 @@ def read_safetensors_folder(folder: str | os.PathLike) -> dict[str, torch.Tensor
 def remap(tensors: dict[str, torch.Tensor], prefixes: dict[str, str]) -> dict[str, torch.Tensor]:
     out = {}
     for key, value in tensors.items():
-        for src, dst in prefixes.items():
+        for src, dst in prefixes.items():  # first (longest) matching prefix wins
             if key.startswith(src):
                 out[dst + key[len(src) :]] = value
+                break
     return out
 
 
@@ -208,10 +211,10 @@ def load_groot_backbone(backbone: EagleBackbone, folder: str | os.PathLike) -> N
         raise KeyError(f"{len(missing)} backbone weights not found in {folder}, e.g. {missing[:5]}")
 
 
-def _make(defaults_vision, defaults_text, select_layer, **kwargs) -> EagleBackbone:
+def _make(defaults_vision, defaults_text, default_layer, **kwargs) -> EagleBackbone:
     vision = {**defaults_vision, **kwargs.pop("vision", {})}
     text = {**defaults_text, **kwargs.pop("text", {})}
-    kwargs.setdefault("select_layer", select_layer)
+    kwargs.setdefault("select_layer", default_layer)
     try:
         cfg = EagleBackboneConfig(vision=vision, text=text, **kwargs)
     except TypeError as err:

@@ -11,10 +11,15 @@ from u0.registry import register
 
 
 class CategorySpecificLinear(nn.Module):
-    def __init__(self, num_categories: int, input_dim: int, hidden_dim: int):
+    """``init_std=None`` draws W with std 1/sqrt(input_dim) (fan-in, like ``nn.Linear``), so a random-init
+    model passes its inputs on at unit scale; GR00T's own init is ``init_std=0.02`` (it always starts from
+    pretrained weights, where the init does not matter)."""
+
+    def __init__(self, num_categories: int, input_dim: int, hidden_dim: int, init_std: float | None = None):
         super().__init__()
         self.num_categories = num_categories
-        self.W = nn.Parameter(0.02 * torch.randn(num_categories, input_dim, hidden_dim))
+        std = init_std if init_std is not None else input_dim**-0.5
+        self.W = nn.Parameter(std * torch.randn(num_categories, input_dim, hidden_dim))
         self.b = nn.Parameter(torch.zeros(num_categories, hidden_dim))
 
     def forward(self, x: torch.Tensor, cat_ids: torch.Tensor) -> torch.Tensor:

@@ -91,3 +91,22 @@ class EpochShuffleSampler(Sampler[int]):
 
     def __len__(self) -> int:
         return self.size
+
+
+class CachedDataset(torch.utils.data.Dataset):
+    """Memoises decoded items (``data.cache_items=true``): for small datasets that are read many times
+    (tests, overfitting checks), decode each frame once instead of every epoch."""
+
+    def __init__(self, dataset):
+        self.dataset = dataset
+        self.meta = getattr(dataset, "meta", None)
+        self._cache: dict[int, dict] = {}
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    def __getitem__(self, index: int) -> dict:
+        item = self._cache.get(index)
+        if item is None:
+            item = self._cache[index] = self.dataset[index]
+        return item

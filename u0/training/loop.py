@@ -20,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from u0 import registry
 from u0.training.checkpoint import last_checkpoint, load_checkpoint, save_checkpoint
-from u0.training.data import EpochShuffleSampler, open_dataset
+from u0.training.data import CachedDataset, EpochShuffleSampler, open_dataset
 
 
 class NonFiniteLossError(FloatingPointError):
@@ -138,6 +138,7 @@ def train(cfg: DictConfig) -> Path:
     from u0.training.data import dataset_stats
 
     stats = dataset_stats(cfg.data.root, cfg.data.repo_id)
+    torch.manual_seed(cfg.seed)  # the initial weights depend on the seed only
     policy = build_policy(OmegaConf.to_container(cfg.policy, resolve=True), stats)
     dataset = open_dataset(
         cfg.data.root,
@@ -146,6 +147,8 @@ def train(cfg: DictConfig) -> Path:
         video_backend=cfg.data.video_backend,
         repo_id=cfg.data.repo_id,
     )
+    if cfg.data.cache_items:
+        dataset = CachedDataset(dataset)
     per_device = tcfg.batch_size // (accelerator.num_processes * tcfg.gradient_accumulation_steps)
     if per_device < 1:
         raise ValueError(f"train.batch_size={tcfg.batch_size} is smaller than the number of processes")
@@ -204,8 +207,12 @@ def train(cfg: DictConfig) -> Path:
     try:
         while step < min(tcfg.steps, stop_at):
             epoch, skip = divmod(step, batches_per_epoch)
-            sampler.set_epoch(epoch)
             epoch_loader = accelerator.skip_first_batches(loader, skip) if skip else loader
+            # accelerate's loaders re-set the sampler's epoch from their own pass counter on iteration;
+            # align that counter first, so a resumed (or skipped) pass draws this epoch's permutation.
+            if hasattr(epoch_loader, "set_epoch"):
+                epoch_loader.set_epoch(epoch)
+            sampler.set_epoch(epoch)
             for batch in epoch_loader:
                 torch.manual_seed(cfg.seed * 1_000_003 + step * 1024 + accelerator.process_index)
                 with accelerator.accumulate(policy):

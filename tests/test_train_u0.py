@@ -1,0 +1,139 @@
+"""train.py's loop on a synthetic USIM dataset: run folder, exact resume, NaN stop, bad input."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from u0 import load_policy, registry
+from u0.policy import U0Config, U0Policy
+from u0.testing import compose_recipe, write_synthetic_dataset
+from u0.training.loop import NonFiniteLossError, train
+
+FAST = [
+    "data.num_workers=0",
+    "data.cache_items=true",
+    "logger=none",
+    "train.progress=false",
+    "train.batch_size=8",
+    "train.log_every=1",
+    "eval.batch_size=16",
+]
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("u0data") / "usim"
+    return write_synthetic_dataset(root, num_episodes=3, episode_length=16, image_size=32, test_episodes=(2,))
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    """Two shared cores: one intra-op thread avoids oversubscription stalls."""
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
+def _run(dataset, out, *overrides, recipe="u0_tiny"):
+    cfg = compose_recipe(recipe, [*FAST, f"data.root={dataset}", f"output_dir={out}", *overrides])
+    return train(cfg)
+
+
+def _metrics(run_dir):
+    return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_train_writes_run_folder_checkpoints_and_ape(dataset, tmp_path):
+    run = _run(dataset, tmp_path / "run", "train.steps=4", "train.save_every=2")
+    assert (run / "config.yaml").is_file()
+    assert [m["step"] for m in _metrics(run)] == [1, 2, 3, 4]
+    ckpts = run / "checkpoints"
+    assert (ckpts / "last").read_text() == "step_000004"
+    assert sorted(p.name for p in ckpts.iterdir() if p.is_dir()) == ["step_000002", "step_000004"]
+    policy = load_policy(run / "pretrained_model")
+    assert policy.recipe["name"] == "u0_tiny" and policy.recipe["train"]["steps"] == 4
+    ape = json.loads((run / "ape.json").read_text())
+    assert ape["split"] == "test" and set(ape["per_category"]) == {"transport"}  # episode 2's category
+    assert ape["frames"]["transport"] == 16 and np.isfinite(ape["overall"])
+    table = (run / "ape.md").read_text()
+    assert "| Model | Setting | Navigation | Grasping | Transport | Tracking | Overall |" in table
+
+
+def test_resume_reproduces_uninterrupted_loss_curve(dataset, tmp_path):
+    full = _run(dataset, tmp_path / "full", "train.steps=6", "train.save_every=3", "eval.enabled=false")
+    part = _run(
+        dataset,
+        tmp_path / "part",
+        "train.steps=6",
+        "train.save_every=3",
+        "train.stop_at_step=3",
+        "eval.enabled=false",
+    )
+    assert [m["step"] for m in _metrics(part)] == [1, 2, 3]
+    assert not (part / "pretrained_model").exists()
+    _run(
+        dataset, tmp_path / "part", "train.steps=6", "train.save_every=3", "resume=true", "eval.enabled=false"
+    )
+    a, b = _metrics(full), _metrics(part)
+    assert [m["step"] for m in b] == [1, 2, 3, 4, 5, 6]
+    np.testing.assert_allclose([m["loss"] for m in b], [m["loss"] for m in a], rtol=1e-5)
+    np.testing.assert_allclose([m["lr"] for m in b], [m["lr"] for m in a], rtol=1e-9)
+
+
+def test_resume_without_checkpoint_is_an_error(dataset, tmp_path):
+    with pytest.raises(FileNotFoundError, match="no complete checkpoint"):
+        _run(dataset, tmp_path / "empty", "resume=true")
+
+
+class _NanAtStep3(U0Policy):
+    registry_name = "test_nan_at_step3"
+    config_class = U0Config
+    calls = 0
+
+    def forward(self, batch):
+        loss, logs = super().forward(batch)
+        type(self).calls += 1
+        return (loss * float("nan"), logs) if type(self).calls >= 3 else (loss, logs)
+
+
+def test_nan_loss_stops_with_step_and_keeps_last_good_checkpoint(dataset, tmp_path):
+    if "test_nan_at_step3" not in registry.available("policy"):
+        registry.register("policy", "test_nan_at_step3")(_NanAtStep3)
+    _NanAtStep3.calls = 0
+    out = tmp_path / "nan"
+    with pytest.raises(NonFiniteLossError, match=r"step 3.*step_000002"):
+        _run(dataset, out, "policy.kind=test_nan_at_step3", "train.steps=5", "train.save_every=2")
+    assert (out / "checkpoints" / "last").read_text() == "step_000002"
+    assert json.loads((out / "FAILED.json").read_text())["step"] == 3
+    assert load_policy(out / "checkpoints" / "step_000002" / "pretrained_model") is not None
+
+
+def test_missing_feature_is_named(tmp_path):
+    root = write_synthetic_dataset(
+        tmp_path / "no_target", num_episodes=2, episode_length=8, drop_features=("observation.target_pose",)
+    )
+    with pytest.raises(KeyError, match="observation.target_pose"):
+        _run(root, tmp_path / "run", "train.steps=1")
+
+
+def test_unknown_recipe_lists_the_valid_ones():
+    with pytest.raises(Exception) as err:
+        compose_recipe("u0_huge")
+    for name in ("u0_full", "u0_no_cap", "u0_tiny", "u0_tiny_no_cap"):
+        assert name in str(err.value)
+
+
+def test_unknown_policy_kind_lists_registered(dataset, tmp_path):
+    with pytest.raises(KeyError, match="u0"):
+        _run(dataset, tmp_path / "run", "policy.kind=u1", "train.steps=1")
+
+
+def test_cap_error_falls_and_no_cap_has_no_cap_loss(dataset, tmp_path):
+    run = _run(dataset, tmp_path / "cap", "train.steps=40", "train.lr=1e-3", "eval.enabled=false")
+    cap = [m["cap_loss"] for m in _metrics(run)]
+    assert np.mean(cap[-5:]) < 0.7 * np.mean(cap[:5]), cap
+    run = _run(dataset, tmp_path / "nocap", "train.steps=2", "eval.enabled=false", recipe="u0_tiny_no_cap")
+    assert all("cap_loss" not in m for m in _metrics(run))
