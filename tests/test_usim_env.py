@@ -142,6 +142,28 @@ def test_task_registry_errors():
                 return TaskStatus()
 
 
+def test_before_step_hook_runs_before_each_steps_physics(monkeypatch):
+    """``Task.before_step`` runs once per control step at the step's start time, ahead of the physics and of
+    ``evaluate``; reset does not call it (the task's reset places things for t = 0)."""
+    e = usim.make("GotoPoint-TestBasin", cameras=False)
+    events = []
+    evaluate = e.task.evaluate
+    monkeypatch.setattr(e.task, "before_step", lambda sim: events.append(("before", round(sim.time, 6))))
+    monkeypatch.setattr(
+        e.task, "evaluate", lambda sim: events.append(("evaluate", round(sim.time, 6))) or evaluate(sim)
+    )
+    e.reset(seed=1)
+    for _ in range(3):
+        e.step(np.zeros(13, np.float32))
+    e.sim.step(np.zeros(13))  # a bare simulator step (expert loops, benchmarks) runs the hook too
+    assert events == [
+        ("evaluate", 0.0),
+        *[ev for k in range(3) for ev in (("before", k / 10), ("evaluate", (k + 1) / 10))],
+        ("before", 0.3),
+    ]
+    e.close()
+
+
 def test_blow_up_ends_the_episode_with_a_reason(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning to MUJOCO_LOG.TXT in the working directory
     e = usim.make("GotoPoint-TestBasin", cameras=False)

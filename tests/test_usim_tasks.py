@@ -259,6 +259,7 @@ def test_transport_object_elsewhere_fails(monkeypatch):
 def _ride_under_boat(sim, task, seconds, facing_away=False):
     status = None
     for _ in range(int(round(seconds / DT))):
+        task.before_step(sim)  # what Simulator.step does before its physics
         _advance(sim)
         boat = task.boat_point(sim.time, sim.scene)
         x, y, yaw = task.course.pose(sim.time)
@@ -280,6 +281,54 @@ def test_follow_boat_success_and_boat_moves():
     assert status.success
     assert np.linalg.norm(sim.body_pose("boat")[0] - p0) > 5.0, "the boat must move"
     assert task.metrics(sim)["mean_target_distance"] < task.safety_distance_m
+
+
+def test_follow_boat_moves_before_each_step_and_matches_its_target():
+    """The boat mocap moves in ``before_step`` (so a bare ``sim.step`` loop moves it too, evaluate or not):
+    after reset and after every step it sits at the course pose of ``sim.time`` — the pose the CAP target
+    and the success rule use, and what the cameras render after the step."""
+    sim, task = world("FollowBoat")
+    sim.reset(5)
+
+    def boat_xy_yaw():
+        pos, R = sim.body_pose(sim.scene.boat_body)
+        return np.array([pos[0], pos[1], np.arctan2(R[1, 0], R[0, 0])])
+
+    def course_xy_yaw():
+        x, y, yaw = task.course.pose(sim.time)
+        return np.array([x, y, np.arctan2(np.sin(yaw), np.cos(yaw))])
+
+    np.testing.assert_allclose(boat_xy_yaw(), course_xy_yaw(), atol=1e-9)
+    target0 = task.target_world(sim)[0]
+    task.evaluate(sim)  # judging leaves the boat where it is
+    np.testing.assert_allclose(boat_xy_yaw(), course_xy_yaw(), atol=1e-9)
+    trail = []
+    for _ in range(15):
+        sim.step(np.zeros(13))
+        np.testing.assert_allclose(boat_xy_yaw(), course_xy_yaw(), atol=1e-9)
+        np.testing.assert_allclose(sim.body_pose(sim.scene.boat_body)[0][:2], task.target_world(sim)[0][:2])
+        trail.append(boat_xy_yaw())
+    assert np.linalg.norm(trail[-1][:2] - target0[:2]) > 0.3, "the boat must move during the steps"
+    sim.reset(5)  # same seed, same course, same boat poses
+    again = []
+    for _ in range(15):
+        sim.step(np.zeros(13))
+        again.append(boat_xy_yaw())
+    np.testing.assert_array_equal(np.array(trail), np.array(again))
+
+
+def test_task_worlds_clip_at_the_same_distance_whatever_their_extent():
+    """The open sea (extent ~211 m) and the factory with its locker (~37 m) clip the cameras at the same
+    metres — with MuJoCo's relative znear they clipped at 10.5 cm and 1.9 cm."""
+    from usim.scenes.base import FAR_CLIP_M, NEAR_CLIP_M, clip_planes
+
+    worlds = [world(t)[0] for t in ("FollowBoat", "PickBlue-Factory")]
+    assert worlds[0].model.stat.extent > 3 * worlds[1].model.stat.extent
+    for sim in worlds:
+        assert clip_planes(sim.model) == pytest.approx((NEAR_CLIP_M, FAR_CLIP_M), rel=1e-6)
+        assert sim.clip_planes == pytest.approx((NEAR_CLIP_M, FAR_CLIP_M), rel=1e-6)
+    custom = Simulator("test_basin", robot="stereo", config=SimConfig(near_clip_m=0.02, far_clip_m=80.0))
+    assert clip_planes(custom.model) == pytest.approx((0.02, 80.0), rel=1e-6)
 
 
 def test_follow_boat_losing_view_fails():

@@ -28,7 +28,14 @@ from usim.robot.builder import (
 from usim.robot.frames import mat_to_quat, mat_to_rpy, quat_to_mat, rpy_to_mat
 from usim.robot.params import RobotParams
 from usim.robot.thrusters import command_to_thrust
-from usim.scenes.base import Scene, configure_visual, get_scene
+from usim.scenes.base import (
+    FAR_CLIP_M,
+    NEAR_CLIP_M,
+    Scene,
+    configure_visual,
+    get_scene,
+    set_clip_planes,
+)
 from usim.sensors.layout import ACTION_DIM, ACTION_FIELDS, N_JOINTS
 from usim.sensors.suite import SensorSuite
 from usim.tasks.base import Task
@@ -54,6 +61,8 @@ class SimConfig:
     current: CurrentParams | None = None  # override the scene's current (None: scene's draw)
     blowup_speed: float = 100.0  # m/s or rad/s on any DoF counts as a physics blow-up
     home_joints: tuple[float, ...] = (0.0, 0.9, 0.7, 0.0, 0.03)  # arm start pose (rad, jaws open m)
+    near_clip_m: float | None = None  # camera clip planes in metres (None: the scene's, default 1 cm)
+    far_clip_m: float | None = None  # (None: the scene's, default 1 km)
 
     def __post_init__(self) -> None:
         if self.physics_hz < 200.0:
@@ -114,6 +123,10 @@ class Simulator:
             task.build(spec, build_rng)
         self.spec = spec
         self.model = spec.compile()
+        # absolute clip planes: MuJoCo's are relative to the extent, i.e. to whatever bodies the world has
+        near = self.config.near_clip_m or getattr(self.scene, "near_clip_m", None)
+        far = self.config.far_clip_m or getattr(self.scene, "far_clip_m", None)
+        self.clip_planes = set_clip_planes(self.model, near or NEAR_CLIP_M, far or FAR_CLIP_M, spec=spec)
         self.data = mujoco.MjData(self.model)
         self.n_substeps = int(round(self.config.physics_hz / self.config.control_hz))
         self.control_dt = 1.0 / self.config.control_hz
@@ -246,6 +259,8 @@ class Simulator:
         if self.failure is not None:
             raise RuntimeError(f"simulator failed ({self.failure}); call reset()")
         m, d, ids = self.model, self.data, self._ids
+        if self.task is not None:
+            self.task.before_step(self)  # animated task bodies to their pose for this step
         self.thruster_u[:] = a[ACTION_FIELDS["pwm"]]
         d.ctrl[ids.thrusters] = command_to_thrust(self.thruster_u, self.robot_params.t200)
         arm = self.kind == "arm"

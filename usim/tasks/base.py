@@ -1,9 +1,10 @@
 """Task base class and the task registry.
 
 A task declares what the episode is (category, scene, robot kind, instructions, duration), adds its
-objects to the world spec before compile (``build``), randomises the episode (``reset``), names the CAP
-target (``target_world``) and judges each control step (``evaluate``). The simulator calls these; tasks
-read the world only through the ``Simulator`` API (docs/ARCHITECTURE.md).
+objects to the world spec before compile (``build``), randomises the episode (``reset``), moves what it
+animates before each control step's physics (``before_step``), names the CAP target (``target_world``) and
+judges each control step (``evaluate``). The simulator calls ``build``, ``reset`` and ``before_step``; the
+env calls ``evaluate``. Tasks read the world only through the ``Simulator`` API (docs/ARCHITECTURE.md).
 """
 
 from __future__ import annotations
@@ -54,6 +55,13 @@ class Task(ABC):
     @abstractmethod
     def reset(self, sim: Simulator, rng: np.random.Generator) -> None:
         """Place robot, objects and goal for a new episode (``sim.set_robot_pose`` / ``set_body_pose``)."""
+
+    def before_step(self, sim: Simulator) -> None:  # noqa: B027
+        """Called by ``Simulator.step`` at the start of every control step, before its physics
+        (``sim.time`` is still the step's start). Put what the task animates — mocap targets such as the
+        boat — where it is during the coming step, so physics contacts, the image rendered after the step
+        and ``evaluate`` all see the same pose. It runs whoever drives the simulator (env, expert loop,
+        bare ``sim.step``), unlike ``evaluate``. Default: nothing."""
 
     @abstractmethod
     def target_world(self, sim: Simulator) -> tuple[np.ndarray, np.ndarray]:

@@ -2,10 +2,11 @@
 
 The boat (a mocap body of the open-sea scene) drives a smooth random course — speed 0.3–0.6 m/s, a
 steady turn plus slow weaving — precomputed from the seed at reset, so the episode is deterministic and
-the course never depends on when the task is asked. The task moves it each control step (``evaluate``
-puts it where it will be at the end of the next control step, i.e. ahead of the physics by one step, so
-the image taken after that step shows it in the right place). The vehicle starts 3–5 m behind and below
-the boat, facing it.
+the course never depends on when the task is asked. ``before_step`` (called by ``Simulator.step`` before
+the physics of each control step) moves it to its course pose at the end of that step, so during the
+step's physics, in the image rendered after it and for ``evaluate`` the boat is where the course says at
+``sim.time``; ``reset`` leaves it at its t = 0 pose. The vehicle starts 3–5 m behind and below the boat,
+facing it.
 
 Success (the paper's rule): the boat has been in view (left or right camera, not occluded) and within the
 safety distance for ``required_s`` cumulative seconds. Losing it for ``lost_timeout_s`` in a row fails.
@@ -127,6 +128,10 @@ class FollowBoat(UsimTask):
             return pos, heading_to(pos, boat) + rng.uniform(-0.2, 0.2)
 
         self.place_robot(sim, rng, sample, lambda _p: boat, ignore_body=scene.boat_body)
+
+    def before_step(self, sim: Simulator) -> None:
+        """Boat to where it is at the end of the coming control step (a mocap body holds still during the
+        step's physics; a 0.1 s step moves it at most ~7 cm, so contacts see it within that)."""
         self.move_boat(sim, sim.time + sim.control_dt)
 
     def target_world(self, sim: Simulator) -> tuple[np.ndarray, np.ndarray]:
@@ -144,7 +149,6 @@ class FollowBoat(UsimTask):
         # in_view projects with the cameras' current pose; the boat is judged where it is at time t.
         seen = self.boat_in_view(sim, boat)
         success, failure = self.timer.update(t, seen, dist)
-        self.move_boat(sim, t + sim.control_dt)  # where it will be after the coming control step
         return TaskStatus(success=success, stage_success=self.timer.tracked_s > 0.0, failure=failure)
 
     def compute_shortest_path(self, sim: Simulator) -> float:
