@@ -8,6 +8,7 @@ import pytest
 
 from usim.objects import OBJECTS, WATER_DENSITY, add_object, object_def
 from usim.scenes import get_scene, list_scenes
+from usim.scenes.base import FAR_CLIP_M, NEAR_CLIP_M, clip_planes, configure_visual, set_clip_planes
 
 SCENES = (
     "seabed",
@@ -174,6 +175,65 @@ def test_scenes_look_different(worlds):
             assert np.abs(means[a] - means[b]).max() > 3.0, (
                 f"{a} and {b} look alike: {means[a]} vs {means[b]}"
             )
+
+
+# ------------------------------------------------------------------------------------------------ clip planes
+def _camera_world(far_body_m: float | None) -> mujoco.MjModel:
+    """A camera looking down at a plate 2.5 cm away (an object between the jaws) over a floor 2.95 m down;
+    optionally a body ``far_body_m`` away, which only grows the model's extent."""
+    spec = mujoco.MjSpec()
+    configure_visual(spec)
+    wb = spec.worldbody
+    wb.add_light(pos=[0.0, 0.0, 2.0], dir=[0.0, 0.0, -1.0])
+    wb.add_camera(name="cam", pos=[0.0, 0.0, 0.0], fovy=60.0)  # looks along -z
+    box = mujoco.mjtGeom.mjGEOM_BOX
+    wb.add_geom(type=box, size=[0.004, 0.004, 0.002], pos=[0.0, 0.0, -0.027], rgba=[1, 0, 0, 1])
+    wb.add_geom(type=box, size=[2.0, 2.0, 0.05], pos=[0.0, 0.0, -3.0], rgba=[0.8, 0.7, 0.5, 1])
+    if far_body_m is not None:
+        far = wb.add_body(pos=[0.0, far_body_m, -3.0])
+        far.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[1.0])
+    return spec.compile()
+
+
+def test_clip_planes_are_metres_whatever_the_world_contains():
+    """Two worlds whose extents differ ~26x clip at the same distances once ``set_clip_planes`` ran, and the
+    plate 2.5 cm from the camera renders at its true depth in both (MuJoCo's relative znear alone put the
+    near plane beyond it in the larger world)."""
+    from usim.render import CameraRenderer
+
+    small, large = _camera_world(None), _camera_world(150.0)
+    assert large.stat.extent > 20 * small.stat.extent, (large.stat.extent, small.stat.extent)
+    assert clip_planes(large)[0] > 0.025, "premise: the relative near clip cuts the plate in the big world"
+    for model in (small, large):
+        near, far = set_clip_planes(model)
+        assert near == pytest.approx(NEAR_CLIP_M, rel=1e-6) and far == pytest.approx(FAR_CLIP_M, rel=1e-6)
+    assert clip_planes(small) == pytest.approx(clip_planes(large), rel=1e-6)
+    for model in (small, large):
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        try:
+            r = CameraRenderer(model, width=64, height=64)
+        except Exception as e:  # no GL on this machine
+            pytest.skip(f"rendering unavailable: {e}")
+        try:
+            assert r.clip_planes() == pytest.approx((NEAR_CLIP_M, FAR_CLIP_M), rel=1e-6)
+            rgb, depth = r.render_raw(data, "cam")
+        finally:
+            r.close()
+        assert depth[32, 32] == pytest.approx(0.025, abs=2e-4), "the plate near the camera"
+        assert rgb[32, 32, 0] > 150 and rgb[32, 32, 1] < 80
+        assert depth[2, 2] == pytest.approx(2.95, rel=1e-3), "the floor, read in metres"
+
+
+def test_set_clip_planes_rejects_bad_distances_and_updates_the_spec():
+    spec = mujoco.MjSpec()
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[1.0], pos=[0.0, 0.0, -2.0])
+    model = spec.compile()
+    for near, far in ((0.0, 10.0), (0.5, 0.1), (0.01, float("inf"))):
+        with pytest.raises(ValueError, match="near"):
+            set_clip_planes(model, near, far)
+    set_clip_planes(model, 0.02, 50.0, spec=spec)
+    assert clip_planes(spec.compile()) == pytest.approx((0.02, 50.0), rel=1e-6)  # same spec, same planes
 
 
 # ------------------------------------------------------------------------------------------------ objects

@@ -30,9 +30,51 @@ class SceneDraw:
     current: np.ndarray
 
 
+# Camera clip planes in metres. MuJoCo stores them as fractions of ``model.stat.extent``, which depends on
+# every body in the world (a locker 80 m down put the near plane at 5 cm), so ``set_clip_planes`` turns
+# these absolute distances into those fractions after compile. 1 cm: the wrist camera sits ~5 cm from the
+# jaws and must see an object between them; 1 km: beyond the largest world's diameter (the open sea,
+# extent ~211 m), and the reverse-Z float depth buffer keeps depth exact to well under 1 mm near the jaws.
+NEAR_CLIP_M = 0.01
+FAR_CLIP_M = 1000.0
+
+
+def set_clip_planes(
+    model: mujoco.MjModel,
+    near_m: float = NEAR_CLIP_M,
+    far_m: float = FAR_CLIP_M,
+    spec: mujoco.MjSpec | None = None,
+) -> tuple[float, float]:
+    """Make the cameras' near/far clip planes absolute distances (metres) whatever the world contains.
+
+    Writes ``near_m / extent`` and ``far_m / extent`` into ``model.vis.map`` (and into ``spec.visual.map``
+    when given, so recompiling the same spec keeps them). Call it after every compile: the extent is only
+    known then. Returns the (near, far) MuJoCo will use, in metres."""
+    near_m, far_m = float(near_m), float(far_m)
+    if not (0.0 < near_m < far_m and np.isfinite(far_m)):
+        raise ValueError(f"clip planes need 0 < near < far (finite), got near={near_m} far={far_m}")
+    extent = float(model.stat.extent)
+    if not extent > 0.0:
+        raise ValueError(f"model extent must be > 0 to place the clip planes, got {extent}")
+    model.vis.map.znear = near_m / extent
+    model.vis.map.zfar = far_m / extent
+    if spec is not None:
+        spec.visual.map.znear = model.vis.map.znear
+        spec.visual.map.zfar = model.vis.map.zfar
+    return clip_planes(model)
+
+
+def clip_planes(model: mujoco.MjModel) -> tuple[float, float]:
+    """(near, far) clip distances in metres that MuJoCo renders ``model`` with (``znear/zfar × extent``)."""
+    extent = float(model.stat.extent)
+    return float(model.vis.map.znear) * extent, float(model.vis.map.zfar) * extent
+
+
 def configure_visual(spec: mujoco.MjSpec, max_image: int = 640) -> None:
-    """Visual defaults every world starts from (a scene may change them in ``build``): no shadows, small
-    near clip (the wrist camera sits centimetres from the jaws), a dim headlight, big enough offscreen."""
+    """Visual defaults every world starts from (a scene may change them in ``build``): no shadows, a dim
+    headlight, big enough offscreen. The clip planes set here are only the relative fallback for a bare
+    ``spec.compile()``; the ``Simulator`` fixes them in metres after compile (``set_clip_planes`` with the
+    scene's ``near_clip_m`` / ``far_clip_m``)."""
     v = spec.visual
     v.quality.shadowsize = 0
     v.map.znear = 0.0005
@@ -55,6 +97,8 @@ class Scene(ABC):
     floor_z: ClassVar[float] = -10.0
     surface_z: ClassVar[float] = 0.0
     bounds: ClassVar[tuple[tuple[float, float], tuple[float, float]]] = ((-15.0, 15.0), (-15.0, 15.0))
+    near_clip_m: ClassVar[float] = NEAR_CLIP_M  # camera clip planes in metres (see ``set_clip_planes``)
+    far_clip_m: ClassVar[float] = FAR_CLIP_M
 
     @abstractmethod
     def build(self, spec: mujoco.MjSpec, rng: np.random.Generator | None = None) -> None:
