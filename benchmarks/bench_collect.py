@@ -72,6 +72,29 @@ def run(source: str, workers: int, size: int, episodes: int, seconds: float, tas
         shutil.rmtree(out, ignore_errors=True)
 
 
+def _import_worker_modules(source: str) -> None:
+    import lerobot.datasets.aggregate  # noqa: F401
+    import lerobot.datasets.lerobot_dataset  # noqa: F401
+
+    import usim.collect.worker  # noqa: F401
+
+    if source == "usim":
+        import usim.experts  # noqa: F401
+
+
+def startup_cpu_s(source: str) -> float:
+    """CPU seconds a freshly spawned worker spends importing its modules (torch, lerobot, usim)."""
+    import multiprocessing as mp
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    p = mp.get_context("spawn").Process(target=_import_worker_modules, args=(source,))
+    p.start()
+    p.join()
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+
+
 def source_only(
     source: str, size: int, episodes: int, seconds: float, tasks: list[str]
 ) -> tuple[float, float]:
@@ -107,6 +130,8 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=1)
     a = p.parse_args()
     tasks = _tasks(a.source)
+    _import_worker_modules(a.source)  # the in-process row must not pay the imports inside its window
+    startup = startup_cpu_s(a.source)
     print(f"source={a.source} tasks={tasks} size={a.size}^2 episodes/task={a.episodes} cap={a.seconds}s")
     print(f"cpu cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.1f}")
     rows = []
@@ -115,6 +140,8 @@ def main() -> None:
         sustained = statistics.median(r["sustained"] for r in runs)
         e2e = statistics.median(r["end_to_end"] for r in runs)
         cpu_ms = statistics.median(r["cpu_ms"] for r in runs)
+        if w > 1:  # spawned workers pay their imports inside the window: take them out for steady state
+            cpu_ms -= 1000 * w * startup / runs[0]["frames"]
         rows.append(
             (w, runs[0]["frames"], sustained, e2e, statistics.median(r["wall"] for r in runs), cpu_ms)
         )
@@ -142,7 +169,8 @@ def main() -> None:
     verdict = "meets" if best >= TARGET_FPS else "misses"
     print(
         f"load average now {os.getloadavg()[0]:.1f}. 'projected' = 2 cores / CPU time per frame: the rate on"
-        " an otherwise idle 2-core machine if two workers overlap perfectly (spawned rows include start-up)."
+        " an otherwise idle 2-core machine if two workers overlap perfectly; spawned rows have their measured"
+        f" start-up ({startup:.1f} CPU s per worker) taken out."
     )
     print(
         f"\nbest sustained {best:.1f} frames/s {verdict} the {TARGET_FPS:.0f} frames/s target (905K in 3 h)"

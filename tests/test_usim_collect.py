@@ -199,10 +199,12 @@ def _state_by_job(out: Path) -> dict:
     }
 
 
-def test_failed_episodes_are_dropped_retried_and_counted(tmp_path, monkeypatch):
+@pytest.mark.parametrize("streaming", [False, True])
+def test_failed_episodes_are_dropped_retried_and_counted(tmp_path, monkeypatch, streaming):
     monkeypatch.setenv("USIM_FAKE_FAIL_SEEDS_MOD", "2")  # about half of all seeds fail
     out = tmp_path / "ds"
-    result = _run(out, "episodes=4", "max_duration_s=0.5", "max_attempts=3")
+    # 0.5 s caps keep the runs short; a dropped episode's staged frames must not leak into the next one
+    result = _run(out, "episodes=4", "max_duration_s=0.5", "max_attempts=3", f"streaming={streaming}")
     dropped = [r for r in result.records if not r.kept]
     assert dropped and all(r.failure == "expert_failed" for r in dropped)
     rows = _episodes(out)

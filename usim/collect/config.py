@@ -36,6 +36,7 @@ class CollectConfig:
     source: str = "usim"  # usim | fake
     noise: bool = True  # the expert's noise injection
     crf: int = 30  # h264 quality
+    streaming: bool = False  # lerobot's streaming encoder instead of PNG staging (see writer.py)
     codec_preset: str = "veryfast"  # libx264 speed preset: ~1.5x medium's speed at about the same size here
     keep_shards: bool = False  # keep the per-worker segment datasets after the merge
     test_fraction: float = 0.23

@@ -150,6 +150,7 @@ def worker_loop(
         cfg.segment_episodes,
         cfg.crf,
         cfg.codec_preset,
+        cfg.streaming,
     )
     parent = os.getppid()
     try:

@@ -1,8 +1,13 @@
 """One worker's output: a sequence of small LeRobot datasets ("segments"), each finalised and committed.
 
 Written only through lerobot's own API (``LeRobotDataset.create`` / ``add_frame`` / ``save_episode`` /
-``finalize``), with h264 streaming encoding: frames go straight into the encoder threads instead of being
-staged as PNG files, and h264 (not lerobot's AV1 default) decodes safely in forked DataLoader workers.
+``finalize``) in h264 (not lerobot's AV1 default: h264 decodes safely in forked DataLoader workers).
+
+Two lerobot write paths, ``streaming`` picks one. Default (False): frames are staged as PNGs by two
+image-writer threads and encoded at ``save_episode``; measured here ~10% less CPU per frame than
+streaming (whose encoder threads compute running quantile stats on every frame) and it can never drop
+frames. Streaming (True) feeds encoder threads directly; lerobot drops frames when their queue is full, so
+the queue is unbounded here and every save checks nothing was dropped.
 """
 
 from __future__ import annotations
@@ -54,6 +59,7 @@ class SegmentWriter:
         segment_episodes: int,
         crf: int = 30,
         codec_preset: str | None = "veryfast",
+        streaming: bool = False,
     ):
         self.segments_dir = segments_dir
         self.prefix = prefix
@@ -61,6 +67,7 @@ class SegmentWriter:
         self.segment_episodes = segment_episodes
         self.crf = crf
         self.codec_preset = codec_preset
+        self.streaming = streaming
         self._seq = 0
         self._ds = None
         self._name: str | None = None
@@ -99,11 +106,12 @@ class SegmentWriter:
                 rgb_encoder=RGBEncoderConfig(
                     vcodec="h264", pix_fmt="yuv420p", g=2, crf=self.crf, preset=self.codec_preset
                 ),
-                streaming_encoding=True,
+                streaming_encoding=self.streaming,
                 # lerobot's streaming encoder drops frames when its queue is full (it was made for live
                 # robots). Offline we would rather wait: 0 = unbounded queue, and save_episode checks.
                 encoder_queue_maxsize=0,
                 encoder_threads=1,
+                image_writer_threads=0 if self.streaming else 2,
                 metadata_buffer_size=self.segment_episodes,
             )
         return self._ds
@@ -114,6 +122,11 @@ class SegmentWriter:
     def discard_episode(self) -> None:
         """Drop the frames buffered for the current episode (dropped episode)."""
         if self._ds is not None and self._ds.has_pending_frames():
+            # Let queued PNG writes land first, or a late one could outlive the deletion and leak into the
+            # next episode's staging folder (same episode index).
+            image_writer = getattr(self._ds.writer, "image_writer", None)
+            if image_writer is not None:
+                image_writer.wait_until_done()
             self._ds.clear_episode_buffer()
 
     def save_episode(self, record: EpisodeRecord) -> None:
@@ -125,7 +138,7 @@ class SegmentWriter:
             )
         record.segment = self.segment_name
         record.segment_episode_index = self._saved
-        ds.save_episode()
+        ds.save_episode(parallel_encoding=False)  # a worker is one process per core: no extra pool
         self._saved += 1
         self._records.append(record)
         if self._saved >= self.segment_episodes:
