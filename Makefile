@@ -25,7 +25,7 @@ $(STAMP): pyproject.toml scripts/ensure_system_deps.sh
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m usim.demo
+	$(PY) scripts/demo.py
 
 test: $(STAMP)
 	$(PY) -m pytest -q
