@@ -268,3 +268,21 @@ def test_command_line_errors_are_clear(tmp_path, capsys):
     assert main([*SMALL, f"out={tmp_path}/x", "tasks=[Nope]"]) == 2
     assert "unknown task(s) ['Nope']" in capsys.readouterr().err and not (tmp_path / "x").exists()
     assert main(["--help"]) == 0 and "usim_smoke" in capsys.readouterr().out
+
+
+def test_an_interrupted_merge_is_redone_from_the_intact_segments(tmp_path, monkeypatch):
+    import lerobot.datasets.aggregate as aggregate
+
+    from usim.collect.worker import WriteError
+
+    def full_disk(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    out = tmp_path / "ds"
+    with monkeypatch.context() as m:
+        m.setattr(aggregate, "aggregate_datasets", full_disk)
+        with pytest.raises(WriteError, match="segments are intact"):
+            _run(out, "episodes=2", "max_duration_s=0.5")
+    assert not (out / "meta").exists() and len(load_records(out / WORK_DIR)) == 4
+    result = _run(out, "episodes=2", "max_duration_s=0.5")  # nothing re-collected, only merged
+    assert result.merged and result.frames_this_run == 0 and len(_episodes(out)) == 4

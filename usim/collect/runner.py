@@ -209,6 +209,16 @@ def _command_for(cfg: CollectConfig) -> str:
     return "python -m usim.collect " + " ".join(p.replace(" ", "").replace("'", "") for p in parts)
 
 
+def _merge_or_explain(out: Path, *args) -> list[EpisodeRecord]:
+    try:
+        return merge(out, *args)
+    except OSError as err:
+        raise WriteError(
+            f"merging into {out} failed: {err!r}. The committed segments are intact; fix the cause (free "
+            "disk space) and rerun the same command to merge."
+        ) from None
+
+
 def collect(cfg: CollectConfig, command: str = "") -> CollectResult:
     """Collect (this shard of) the plan into ``cfg.out``, resuming whatever was committed, then merge."""
     command = command or _command_for(cfg)
@@ -264,7 +274,7 @@ def collect(cfg: CollectConfig, command: str = "") -> CollectResult:
             with open(work / "merge.lock", "w") as mlock:
                 fcntl.flock(mlock, fcntl.LOCK_EX)
                 if not (work / MERGED_MARKER).exists():
-                    kept = merge(
+                    kept = _merge_or_explain(
                         out,
                         work,
                         set(jobs),
