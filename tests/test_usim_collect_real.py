@@ -61,3 +61,31 @@ def test_presets_resolve_against_the_registered_paper_tasks():
     for task, n in plan.items():
         per_cat[catalogue[task].category] = per_cat.get(catalogue[task].category, 0) + n
     assert per_cat == {"grasping": 1560, "navigation": 520, "transport": 130, "tracking": 65}
+
+
+@pytest.mark.slow  # builds four scenes in two spawned workers: ~1.5 min on the shared machine
+def test_smoke_preset_with_two_workers_on_the_real_tasks(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = tmp_path / "smoke"
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    cmd = [
+        sys.executable,
+        "-m",
+        "usim.collect",
+        "preset=usim_smoke",
+        f"out={out}",
+        "workers=2",
+        "progress=false",
+    ]
+    done = subprocess.run(
+        cmd, env=env, cwd=Path(__file__).resolve().parents[1], capture_output=True, timeout=600
+    )
+    assert done.returncode == 0, done.stderr.decode()[-2000:]
+    rows = [json.loads(line) for line in (out / "meta" / "usim_episodes.jsonl").read_text().splitlines()]
+    assert sorted(r["category"] for r in rows) == ["grasping", "navigation", "tracking", "transport"]
+    assert all(1 <= r["num_frames"] <= 30 for r in rows)  # capped at 3 s (an episode may end sooner)
+    assert "| Grasping |" in (out / "README.md").read_text()
