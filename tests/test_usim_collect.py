@@ -286,3 +286,17 @@ def test_an_interrupted_merge_is_redone_from_the_intact_segments(tmp_path, monke
     assert not (out / "meta").exists() and len(load_records(out / WORK_DIR)) == 4
     result = _run(out, "episodes=2", "max_duration_s=0.5")  # nothing re-collected, only merged
     assert result.merged and result.frames_this_run == 0 and len(_episodes(out)) == 4
+
+
+def test_resume_true_extends_a_collection_kept_in_segments(tmp_path):
+    out = tmp_path / "ds"
+    _run(out, "episodes=1", "max_duration_s=0.5", "keep_shards=true")
+    first = {(r["task_id"], r["index"]): r["seed"] for r in _episodes(out)}
+    with pytest.raises(ConfigError, match="resume=true"):
+        _run(out, "episodes=2", "max_duration_s=0.5", "keep_shards=true")
+    result = _run(out, "episodes=2", "max_duration_s=0.5", "keep_shards=true", "resume=true")
+    assert result.merged and result.frames_this_run == 2 * 5  # only the two new episodes were collected
+    rows = {(r["task_id"], r["index"]): r["seed"] for r in _episodes(out)}
+    assert len(rows) == 4 and all(rows[k] == v for k, v in first.items())
+    with pytest.raises(ConfigError, match="not remove"):
+        _run(out, "episodes=1", "max_duration_s=0.5", "resume=true")

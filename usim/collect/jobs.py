@@ -115,10 +115,8 @@ def discard_uncommitted(segments_dir: Path) -> list[str]:
 
 
 def finished_jobs(records: list[EpisodeRecord], max_attempts: int, keep_failures: bool) -> dict[Job, int]:
-    """Job -> next attempt number for unfinished jobs is implied; returns done jobs -> attempts used.
-
-    A job is done once an attempt was kept, or every allowed attempt was dropped.
-    """
+    """Done jobs -> attempts used. A job is done once an attempt was kept, every allowed attempt was
+    dropped, or (``keep_failures``) any attempt finished."""
     attempts: dict[Job, int] = {}
     kept: set[Job] = set()
     for r in records:

@@ -91,11 +91,11 @@ def _prepare_out(out: Path, cfg: CollectConfig, fingerprint: dict) -> None:
             shrunk = [t for t, n in old["plan"].items() if fingerprint["plan"].get(t, 0) < n]
             if shrunk:
                 raise ConfigError(f"resume can add tasks or episodes, not remove them (fewer for {shrunk})")
-            if (work / MERGED_MARKER).exists() and not cfg.keep_shards:
+            if (work / MERGED_MARKER).exists() and not list(work.glob("shard-*/segments/*/")):
                 # The segments were deleted after the merge: nothing left to re-merge with new episodes.
-                segs = list(work.glob("shard-*/segments/*/"))
-                if not segs:
-                    raise ConfigError(f"{out} was merged and its segments removed; extend into a new out=")
+                raise ConfigError(
+                    f"{out} was merged and its segments removed (keep_shards=false); extend into a new out="
+                )
             (work / MERGED_MARKER).unlink(missing_ok=True)
     work.mkdir(parents=True, exist_ok=True)
     write_json_atomic(meta_path, {"fingerprint": fingerprint, "config": asdict(cfg)})
