@@ -99,17 +99,28 @@ def positions_from_mask(mask: torch.Tensor) -> torch.Tensor:
     return (mask.long().cumsum(-1) - 1).clamp_min(0)
 
 
+def remap_first(tensors: Mapping[str, torch.Tensor], prefixes: Mapping[str, str]) -> dict[str, torch.Tensor]:
+    """Rename keys by the first matching source prefix; keys matching none are dropped."""
+    out = {}
+    for key, value in tensors.items():
+        for src, dst in prefixes.items():
+            if key.startswith(src):
+                out[dst + key[len(src) :]] = value
+                break
+    return out
+
+
 def load_safetensors_into(module: nn.Module, folder: str | Path, prefixes: Mapping[str, str] | None = None):
     """Load every ``*.safetensors`` of ``folder`` into ``module`` (keys remapped by prefix when given).
 
     Missing weights or wrong shapes raise: a silent partial load would fine-tune a random model.
     Unexpected keys (parts of the source model this rebuild does not keep) are ignored and returned.
     """
-    from u0.backbones.eagle import read_safetensors_folder, remap
+    from u0.backbones.eagle import read_safetensors_folder
 
     state = read_safetensors_folder(folder)
     if prefixes:
-        state = remap(state, prefixes)
+        state = remap_first(state, prefixes)
     own = module.state_dict()
     bad = [k for k, v in state.items() if k in own and own[k].shape != v.shape]
     if bad:

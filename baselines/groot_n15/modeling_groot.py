@@ -8,11 +8,10 @@ same parameter names and shapes: both pad the state to 64 before the state MLP (
 
 from __future__ import annotations
 
+from baselines.groot_n15.configuration_groot import GrootN15Config
 from u0 import registry
 from u0.policy import U0Policy
 from u0.sensors.normalizer import Normalizer
-
-from baselines.groot_n15.configuration_groot import GrootN15Config
 
 
 @registry.register("policy", "groot_n15")

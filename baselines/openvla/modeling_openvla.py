@@ -34,6 +34,7 @@ from baselines.common import (
 )
 from baselines.openvla.configuration_openvla import (
     DINO_TINY,
+    LLAMA2_7B,
     LLAMA_TINY,
     SIGLIP_TINY,
     OpenVLAConfig,
@@ -167,7 +168,8 @@ class PrismaticVLM(Backbone):
 
 def _prismatic(defaults: Mapping[str, Any], **kwargs) -> PrismaticVLM:
     check_options(PrismaticConfig, kwargs, "prismatic backbone")
-    llm = {**defaults.pop("llm", {}), **kwargs.pop("llm", {})}
+    defaults = dict(defaults)
+    llm = {**defaults.pop("llm", LLAMA2_7B), **kwargs.pop("llm", {})}
     return PrismaticVLM(PrismaticConfig(**{**defaults, **kwargs, "llm": llm}))
 
 
@@ -266,7 +268,7 @@ class OpenVLAPolicy(BasePolicy):
 
     @torch.no_grad()
     def sample_actions(self, batch, generator=None, use_cache: bool = True) -> torch.Tensor:
-        """(B, 1, A) normalised actions by greedy decoding of A tokens (``generator`` unused: deterministic)."""
+        """(B, 1, A) normalised actions, greedy decoding of A tokens (``generator`` unused)."""
         prefix, mask = self.prefix(batch)
         lm = self.vlm.language_model
         a = self.config.action_dim

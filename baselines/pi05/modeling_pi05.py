@@ -52,13 +52,15 @@ from u0.processor import STATE_KEY, prepare_images
 from u0.sensors.normalizer import Normalizer
 from u0.tokenizer import make_tokenizer
 
-# HF PaliGemma checkpoints (transformers 4.x layout) -> this module's names.
+# HF PaliGemma checkpoints (transformers 4.x and 5.x layouts) -> this module's names (transformers 5's
+# SiglipVisionModel has no inner ``vision_model``). The first matching prefix wins.
 PALIGEMMA_PREFIXES = {
-    "vision_tower.": "vision_tower.",
-    "multi_modal_projector.": "multi_modal_projector.",
-    "language_model.model.": "language_model.",
+    "vision_tower.vision_model.": "vision_tower.",
+    "model.vision_tower.vision_model.": "vision_tower.",
     "model.vision_tower.": "vision_tower.",
+    "multi_modal_projector.": "multi_modal_projector.",
     "model.multi_modal_projector.": "multi_modal_projector.",
+    "language_model.model.": "language_model.",
     "model.language_model.": "language_model.",
 }
 
@@ -74,8 +76,7 @@ def block_attention_mask(valid: torch.Tensor, block_start: torch.Tensor) -> torc
 
 
 def additive(mask: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
-    """(B, Q, K) bool -> (B, 1, Q, K) additive; a fully masked row (a pad query) softmaxes uniformly
-    instead of giving NaN, and its output is never read."""
+    """(B, Q, K) bool -> (B, 1, Q, K) additive (large negative, not -inf, as openpi: never NaN)."""
     return torch.zeros(mask.shape, dtype=dtype, device=mask.device).masked_fill(
         ~mask, torch.finfo(dtype).min
     )[:, None]
@@ -274,7 +275,10 @@ def joint_forward(
     starts = torch.zeros(p_len + s_len, dtype=torch.bool, device=device)
     if s_len:
         starts[p_len] = True  # the action chunk is one block after the prefix block
-    mask = additive(block_attention_mask(valid, starts), dtype)  # (B, 1, P + S, P + S)
+    allowed = block_attention_mask(valid, starts)
+    # a pad query may see only itself: its (unused) output then depends on nothing else either
+    allowed |= torch.eye(p_len + s_len, dtype=torch.bool, device=device)[None] & ~valid[:, :, None]
+    mask = additive(allowed, dtype)  # (B, 1, P + S, P + S)
     cos_p, sin_p = lm.rotary_emb(ref, p_pos)
     cos_s, sin_s = lm.rotary_emb(ref, s_pos) if s_len else (None, None)
     kv_out: list[LayerKV] = []
