@@ -89,11 +89,15 @@ class LOSGuidance:
     lookahead: float = 2.0
     acceptance_radius: float = 0.8
 
-    def step(self, pos: np.ndarray, waypoints: np.ndarray, index: int) -> tuple[int, np.ndarray, float]:
-        """Return (new index, look-ahead point (3,), cross-track error) for the path ``waypoints`` (N, 3)."""
+    def step(
+        self, pos: np.ndarray, waypoints: np.ndarray, index: int, advance: bool = True
+    ) -> tuple[int, np.ndarray, float]:
+        """Return (new index, look-ahead point (3,), cross-track error) for the path ``waypoints`` (N, 3).
+
+        ``advance=False`` keeps ``index`` (when someone else — the task — decides that a waypoint counts)."""
         n = len(waypoints)
         index = min(max(index, 0), n - 1)
-        while index < n - 1:
+        while advance and index < n - 1:
             a, b = (waypoints[index - 1] if index > 0 else pos), waypoints[index]
             seg = b - a
             seg_len = float(np.linalg.norm(seg[:2]))

@@ -7,6 +7,8 @@ searches by turning in place in one fixed direction (a behaviour that needs no h
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from usim.experts.base import NO_SHIFT, Expert, GoalShift
@@ -15,6 +17,31 @@ from usim.experts.task_view import TaskView
 
 LOOK_BLEND_RAD = 0.8  # how far (rad) a survey turns from its path toward the structure
 SEARCH_YAW_RATE = 0.45  # rad/s, turning left in place while the goal is not in view
+
+
+CLIMB_STEP_M = 1.0  # each time the vehicle is found stuck, fly this much higher (up to CLIMB_MAX_M)
+CLIMB_MAX_M = 4.0
+BACK_OFF_S = 3.0
+CLIMB_UNTIL_M = 2.5  # horizontal distance to the waypoint below which the climb is given up again
+
+
+@dataclass
+class Unstick:
+    """Blocked by a structure (commanded to move, hardly moving for ``after_s``): go over it.
+
+    What a camera policy can imitate too: the obstacle fills the view and the vehicle rises.
+    """
+
+    after_s: float = 2.5
+    min_speed: float = 0.06
+    stuck_s: float = 0.0
+
+    def update(self, climb: float, speed: float, dt: float) -> float:
+        self.stuck_s = self.stuck_s + dt if speed < self.min_speed else max(0.0, self.stuck_s - 2 * dt)
+        if self.stuck_s > self.after_s:
+            self.stuck_s = 0.0
+            return min(climb + CLIMB_STEP_M, CLIMB_MAX_M)
+        return climb
 
 
 class GotoExpert(Expert):
@@ -64,10 +91,31 @@ class PathExpert(Expert):
         self.index = 0
         self.los = LOSGuidance(lookahead=2.0, acceptance_radius=1.0)
         self.aim = self.waypoints[0]
+        self.climb = 0.0
+        self.backing_s = 0.0
+        self._cmd_speed = 0.0
+        self.unstick = Unstick()
 
     def plan(self, obs, info):
-        pos = self._state[0]
-        self.index, self.aim, _ = self.los.step(pos, self.waypoints, self.index)
+        pos, _, v, _ = self._state
+        task_index = self.view.get("waypoint_index")  # the task's own count of reached waypoints
+        if isinstance(task_index, int | np.integer):
+            new, self.aim, _ = self.los.step(pos, self.waypoints, int(task_index), advance=False)
+        else:
+            new, self.aim, _ = self.los.step(pos, self.waypoints, self.index)
+        if new != self.index:
+            self.climb = 0.0
+        self.index = new
+        if self.backing_s > 0.0:
+            self.backing_s -= self.dt
+        else:
+            # Only "stuck" while the label asks to move (not while turning in place toward the path).
+            speed = float(np.linalg.norm(v)) if self._cmd_speed > 0.2 else np.inf
+            climb = self.unstick.update(self.climb, speed, self.dt)
+            if climb != self.climb:  # blocked: back away from it for a moment, then go on higher
+                self.climb, self.backing_s = climb, BACK_OFF_S
+        if np.linalg.norm((self.waypoints[self.index] - pos)[:2]) > CLIMB_UNTIL_M:
+            self.aim = self.aim + np.array([0.0, 0.0, self.climb])
 
     def command(self, shift: GoalShift) -> np.ndarray:
         a = np.zeros(13, np.float32)
@@ -75,9 +123,18 @@ class PathExpert(Expert):
         pos, R, _, _ = self._state
         look = self.view.look_at()
         last = self.index >= len(self.waypoints) - 1
+        if self.backing_s > 0.0:  # reverse away from the obstruction and rise, still facing the path
+            d = self.aim - pos
+            away = -d[:2] / max(float(np.linalg.norm(d[:2])), 1e-6)
+            v_w = np.array([0.35 * away[0], 0.35 * away[1], 0.3])
+            r = float(np.clip(1.2 * wrap_angle(np.arctan2(d[1], d[0]) - yaw_of(R)), -0.6, 0.6))
+            a[5:] = self.thrusters(R.T @ v_w, r)
+            return a
         v, r = self.goto_setpoints(
             self.aim, None, shift, cruise=self.cruise, face_goal_beyond=0.3 if last else 0.0
         )
+        if self._labelling:
+            self._cmd_speed = float(np.linalg.norm(v))
         if look is not None:
             # Turn part-way toward the structure being surveyed so it stays in the forward cameras.
             d_path = self.aim + shift.offset - pos
