@@ -94,3 +94,16 @@ def test_noise_injector_is_seeded_and_respects_gaps():
     assert all(k is None for k in a[:10])  # quiet start
     inj = NoiseInjector(cfg, seed=1, enabled=False)
     assert all(inj.step(True) is None for _ in range(100))
+
+
+def test_unstick_climbs_only_when_blocked():
+    from usim.experts.navigation import CLIMB_STEP_M, Unstick
+
+    u = Unstick(after_s=1.0)
+    climb = 0.0
+    for _ in range(30):  # moving: never
+        climb = u.update(climb, 0.5, 0.1)
+    assert climb == 0.0
+    for _ in range(12):  # blocked for 1.2 s: one climb step
+        climb = u.update(climb, 0.0, 0.1)
+    assert climb == CLIMB_STEP_M
