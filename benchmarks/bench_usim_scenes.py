@@ -1,5 +1,17 @@
-"""Per-scene cost of the USIM worlds: build, reset, one control step (+ task evaluate), one render of the two
-robot cameras. Prints medians over repeats; run ``python benchmarks/bench_usim_scenes.py [--size 128]``."""
+"""Env step cost of every USIM task world with both 128² robot cameras and the underwater optics.
+
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_usim_scenes.py [--repeats 5] [--steps 10]
+        [--tasks PickBlue-Factory ScanShip-Ancient] [--size 128]
+
+Per task: ``usim.make(task_id, image_size=size)`` (cameras + optics on, as collection uses it),
+``reset(seed=0)``, one warm-up step, then ``--repeats`` rounds of ``--steps`` env steps with small random
+actions. Columns: geoms the cameras draw (``mjvScene.ngeom`` of one camera), CPU ms per env step of this
+process (physics, sensors, both renders with llvmpipe's threads, optics, observation; median over
+rounds), the render + optics share of it (``sim.render_cameras`` alone), env steps/s by wall clock, and
+``1000 / CPU ms`` = steps/s one idle core would give. On a shared machine the CPU figures are the stable
+ones (wall clock depends on the load; it is printed at start and end). Tasks are measured round robin
+(one round of every task, then the next), so a load change hits them all alike.
+"""
 
 from __future__ import annotations
 
@@ -12,71 +24,102 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
-from usim.sim import SimConfig, Simulator  # noqa: E402
-from usim.tasks import get_task  # noqa: E402
-
-ONE_TASK_PER_SCENE = (
-    "PickBlue-Shallow",
-    "InspectPipe-Sea",
-    "InspectPipe-Pool",
-    "GotoChargeStation",
-    "GotoWaterTower",
-    "FollowBoat",
-    "PickBlue-Factory",
-    "ScanShip-Modern",
-    "ScanShip-Ancient",
-)
+import usim  # noqa: E402
+from usim.tasks import list_tasks  # noqa: E402
 
 
-def _median_ms(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return 1e3 * statistics.median(times)
+def paper_tasks() -> list[str]:
+    """The twenty task ids of the paper (the registry also holds the core's GotoPoint-TestBasin)."""
+    return [t for t in list_tasks() if not t.endswith("-TestBasin")]
+
+
+class TaskBench:
+    """One env of a task, ready to be stepped: keeps its own action stream and resets on episode end."""
+
+    def __init__(self, task_id: str, size: int, seed: int = 0) -> None:
+        self.task_id = task_id
+        self.env = usim.make(task_id, image_size=size)
+        self.env.reset(seed=seed)
+        self.sim = self.env.unwrapped.sim
+        self.rng = np.random.default_rng(seed)
+        self.step(1)  # GL context, shader compile and texture upload outside the timing
+        renderer = next(iter(self.sim._renderers.values()))
+        self.drawn_geoms = int(renderer.scene.ngeom)
+        self.cpu_ms: list[float] = []
+        self.wall_rate: list[float] = []
+        self.render_ms: list[float] = []
+
+    def step(self, n: int) -> None:
+        for _ in range(n):
+            action = np.clip(self.rng.normal(0.0, 0.2, size=13), -1, 1).astype(np.float32)
+            _, _, term, trunc, _ = self.env.step(action)
+            if term or trunc:
+                self.env.reset(seed=int(self.rng.integers(1 << 30)))
+
+    def round(self, n: int) -> None:
+        t0, c0 = time.perf_counter(), time.process_time()
+        self.step(n)
+        self.wall_rate.append(n / (time.perf_counter() - t0))
+        self.cpu_ms.append(1e3 * (time.process_time() - c0) / n)
+        c0 = time.process_time()
+        for _ in range(n):
+            self.sim.render_cameras()
+        self.render_ms.append(1e3 * (time.process_time() - c0) / n)
+
+    def row(self) -> dict:
+        cpu = statistics.median(self.cpu_ms)
+        return {
+            "task": self.task_id,
+            "scene": self.sim.scene.name,
+            "geoms": self.drawn_geoms,
+            "cpu_ms": cpu,
+            "render_ms": statistics.median(self.render_ms),
+            "wall_rate": statistics.median(self.wall_rate),
+            "cpu_rate": 1e3 / cpu,
+        }
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tasks", nargs="*", default=None, help="task ids (default: the paper's twenty)")
     ap.add_argument("--size", type=int, default=128, help="camera image side (px)")
-    ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--repeats", type=int, default=5, help="rounds per task (median taken)")
+    ap.add_argument("--steps", type=int, default=10, help="env steps per round")
+    ap.add_argument("--target", type=float, default=60.0, help="env steps/s target (CPU ms = 1000/target)")
     args = ap.parse_args()
+    tasks = args.tasks or paper_tasks()
+    valid = list_tasks()
+    for t in tasks:
+        if t not in valid:
+            raise SystemExit(f"unknown task {t!r}; valid: {valid}")
+    load0 = os.getloadavg()[0]
+    benches = [TaskBench(t, args.size) for t in tasks]
+    for _ in range(args.repeats):
+        for b in benches:
+            b.round(args.steps)
     print(
-        f"{'scene':18s} {'task':20s} {'geoms':>5s} {'build ms':>9s} {'reset ms':>9s} {'step ms':>8s} "
-        f"{'render ms':>10s}"
+        f"{len(tasks)} tasks, two {args.size}² cameras + underwater optics per env step; median of "
+        f"{args.repeats} rounds x {args.steps} steps; {os.cpu_count()} CPUs, load average "
+        f"{load0:.1f} at start, {os.getloadavg()[0]:.1f} at end"
     )
-    for task_id in ONE_TASK_PER_SCENE:
-        row = _bench_one(task_id, args.size, args.repeats)
+    print(
+        "| task | scene | drawn geoms | CPU ms / env step | of which render + optics | wall steps/s "
+        f"| steps/s (1000 / CPU ms) | >= {args.target:g}/s |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    rows = [b.row() for b in benches]
+    for r in rows:
+        ok = "yes" if r["cpu_rate"] >= args.target else "NO"
         print(
-            f"{row['scene']:18s} {task_id:20s} {row['geoms']:5d} {row['build']:9.1f} {row['reset']:9.1f} "
-            f"{row['step']:8.2f} {row['render']:10.1f}"
+            f"| {r['task']} | {r['scene']} | {r['geoms']} | {r['cpu_ms']:.2f} | {r['render_ms']:.2f} | "
+            f"{r['wall_rate']:.0f} | {r['cpu_rate']:.0f} | {ok} |"
         )
-
-
-def _bench_one(task_id: str, size: int, repeats: int) -> dict:
-    task = get_task(task_id)()
-    t = time.perf_counter()
-    sim = Simulator(task.scene, task, config=SimConfig(image_size=(size, size)))
-    build = 1e3 * (time.perf_counter() - t)
-    seeds = iter(range(10_000))
-    reset = _median_ms(lambda: sim.reset(next(seeds)), max(3, repeats // 4))
-    sim.render_cameras()  # GL context and texture upload outside the timing
-
-    def step():
-        sim.step(np.zeros(13))
-        task.evaluate(sim)
-
-    row = {
-        "scene": task.scene,
-        "geoms": sim.model.ngeom,
-        "build": build,
-        "reset": reset,
-        "step": _median_ms(step, repeats),
-        "render": _median_ms(sim.render_cameras, repeats),
-    }
-    sim.close()
-    return row
+    worst = max(rows, key=lambda r: r["cpu_ms"])
+    print(
+        f"worst: {worst['task']} {worst['cpu_ms']:.2f} CPU ms per env step = {worst['cpu_rate']:.0f} steps/s"
+    )
+    for b in benches:
+        b.env.close()
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from usim.render.merge import merge_body_geoms
 from usim.render.water import WaterParams
 from usim.scenes._geometry import Terrain, add_sun
 from usim.scenes.base import Scene
@@ -85,6 +86,7 @@ class ProceduralScene(Scene):
     sun_direction: tuple[float, float, float] = (0.25, 0.15, -1.0)
     sun_diffuse: float = 0.7
     sun_ambient: float = 0.25
+    merge_visuals: bool = True  # merge each body's primitives into one visual mesh per material (render cost)
 
     # -- building -----------------------------------------------------------------------------------------
     def build(self, spec: mujoco.MjSpec, rng: np.random.Generator | None = None) -> None:
@@ -94,7 +96,13 @@ class ProceduralScene(Scene):
         add_sun(
             spec, name="sun", direction=self.sun_direction, diffuse=self.sun_diffuse, ambient=self.sun_ambient
         )
+        bodies_before = {b.name for b in spec.bodies}
         self.build_geometry(spec)
+        if self.merge_visuals:
+            # one draw call per (body, material, colour) instead of one per geom: ~45 us per geom per camera
+            # on llvmpipe (docs/usim_core.md, performance); the originals keep colliding, hidden (group 3)
+            added = [b.name for b in spec.bodies if b.name not in bodies_before]
+            merge_body_geoms(spec, ["world", *added], prefix=f"{self.name}_visual")
         self.core.geom_count = len(spec.geoms) - start
 
     def build_geometry(self, spec: mujoco.MjSpec) -> None:  # pragma: no cover - every scene overrides
