@@ -94,7 +94,7 @@ Generated with:
 
 {table_ii(kept)}
 
-Split (77/23 by episode within each task, `meta/split.json`): train {n_train} episodes
+Split (by episode within each task, `meta/split.json`): train {n_train} episodes
 ({train_frames:,} frames), test {n_test} episodes ({test_frames:,} frames).
 
 ## Dropped attempts (expert failure, physics blow-up; retried with a fresh seed)
