@@ -19,7 +19,6 @@ import numpy as np
 
 from usim.experts.allocation import make_allocator
 from usim.experts.control import (
-    PoseGains,
     VehicleModel,
     VelocityGains,
     roll_pitch_of,
@@ -49,7 +48,6 @@ class Expert:
     """Base of every expert. Subclasses implement ``plan`` and ``command``; see the module docstring."""
 
     noise_config: NoiseConfig = NoiseConfig()
-    pose_gains: PoseGains = PoseGains()
     velocity_gains: VelocityGains = VelocityGains()
     integral_gain: float = 20.0  # N per (m/s · s) of world velocity error
     bias_limit_n: float = 25.0

@@ -82,7 +82,7 @@ class PID:
 class LOSGuidance:
     """Line-of-sight guidance along a polyline: aim at a look-ahead point on the current segment.
 
-    Returns the desired heading and the along-track speed scale; the waypoint index advances when the
+    ``step`` returns the look-ahead point the vehicle steers at; the waypoint index advances when the
     vehicle is inside ``acceptance_radius`` of the segment's end or has passed it along the track.
     """
 
@@ -126,7 +126,8 @@ class LOSGuidance:
 class VehicleModel:
     """The few rigid-body and hydrodynamic numbers the velocity controller needs for feed-forward.
 
-    Defaults are the BlueROV2 Heavy set of REFERENCE §6; ``from_robot_params`` reads the simulator's own.
+    Defaults are the BlueROV2 Heavy set of REFERENCE §6; ``base.vehicle_model_from_sim`` reads the
+    simulator's own.
     """
 
     mass: float = 13.5
@@ -186,30 +187,3 @@ def velocity_wrench(
     f_world = np.array([0.0, 0.0, model.net_buoyancy_n])
     tau[:3] -= R.T @ f_world
     return tau
-
-
-@dataclass(frozen=True)
-class PoseGains:
-    """Station-keeping position loop: velocity set-point = k·error, capped (m/s, rad/s)."""
-
-    k_pos: tuple[float, float, float] = (0.8, 0.8, 1.0)
-    k_yaw: float = 1.2
-    v_max: float = 0.5
-    vz_max: float = 0.4
-    yaw_rate_max: float = 0.6
-
-
-def station_keeping_velocity(
-    gains: PoseGains, pos: np.ndarray, R: np.ndarray, goal: np.ndarray, goal_yaw: float | None
-) -> tuple[np.ndarray, float]:
-    """Body-frame velocity and yaw-rate set-points that bring the vehicle to ``goal`` (and ``goal_yaw``)."""
-    e_body = R.T @ (goal - pos)
-    v = np.asarray(gains.k_pos) * e_body
-    v[:2] = saturate_norm(v[:2], gains.v_max)
-    v[2] = float(np.clip(v[2], -gains.vz_max, gains.vz_max))
-    r = 0.0
-    if goal_yaw is not None:
-        r = float(
-            np.clip(gains.k_yaw * wrap_angle(goal_yaw - yaw_of(R)), -gains.yaw_rate_max, gains.yaw_rate_max)
-        )
-    return v, r
