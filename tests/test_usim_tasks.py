@@ -318,7 +318,7 @@ def test_follow_boat_moves_before_each_step_and_matches_its_target():
 
 
 def test_task_worlds_clip_at_the_same_distance_whatever_their_extent():
-    """The open sea (extent ~211 m) and the factory with its locker (~37 m) clip the cameras at the same
+    """The open sea (extent ~211 m) and the factory with its locker (~42 m) clip the cameras at the same
     metres — with MuJoCo's relative znear they clipped at 10.5 cm and 1.9 cm."""
     from usim.scenes.base import FAR_CLIP_M, NEAR_CLIP_M, clip_planes
 
@@ -372,18 +372,166 @@ def test_boat_course_stays_in_the_sea():
 
 
 def test_shortest_path_through_balls():
-    from usim.tasks._common import shortest_path_through_balls
+    from usim.tasks._common import path_through_balls, shortest_path_through_balls
 
     start = np.zeros(3)
     # A single ball: straight line minus the radius.
-    assert abs(shortest_path_through_balls(start, [[10.0, 0, 0]], [1.0]) - 9.0) < 1e-9
+    assert abs(shortest_path_through_balls(start, [[10.0, 0, 0]], [1.0]) - 9.0) < 1e-6
     # A waypoint beside the straight line is touched, not visited: 0 → (5, 2) r=1 → (10, 0) r=0.
     ell = shortest_path_through_balls(start, [[5.0, 2.0, 0], [10.0, 0, 0]], [1.0, 0.0])
     direct = 2 * np.hypot(5.0, 1.0)  # through (5, 1), the ball's nearest point to the chord
-    assert abs(ell - direct) < 1e-6
+    assert abs(ell - direct) < 1e-5
     # Balls on the straight line cost nothing extra.
     ell = shortest_path_through_balls(start, [[3.0, 0, 0], [6.0, 0.5, 0], [10.0, 0, 0]], [1.0, 1.0, 1.0])
-    assert abs(ell - 9.0) < 1e-6
+    assert abs(ell - 9.0) < 1e-5
+    # A start inside the only ball: nothing to travel; overlapping balls: one point serves both.
+    assert shortest_path_through_balls(start, [[0.5, 0, 0]], [1.0]) == pytest.approx(0.0, abs=1e-6)
+    ell = shortest_path_through_balls(start, [[4.0, 0, 0], [4.5, 0, 0]], [1.0, 1.0])
+    assert ell == pytest.approx(3.5, abs=1e-5)
+    with pytest.raises(ValueError, match="radii"):
+        path_through_balls(start, [[1.0, 0, 0]], [-1.0])
+
+
+def _visiting_path(rng, start, centres, radii, contacts):
+    """A path that enters every ball in order: near-optimal contacts pulled slightly inside, or random
+    points inside each ball, with sampled in-between positions (as control steps sample a robot)."""
+    if rng.random() < 0.5:
+        inner = centres + (contacts - centres) * 0.999
+    else:
+        d = rng.normal(size=centres.shape)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        inner = centres + d * (radii[:, None] * rng.uniform(0, 0.999, (len(centres), 1)))
+    knots = np.vstack([start, inner])
+    out = [start]
+    for a, b in zip(knots[:-1], knots[1:], strict=True):
+        wiggle = rng.normal(scale=0.05, size=3)
+        out += [a + (b - a) * t + wiggle * np.sin(np.pi * t) for t in np.linspace(0.1, 1.0, 10)]
+    return np.array(out)
+
+
+def test_shortest_path_is_a_lower_bound_of_every_visiting_path():
+    """ℓ <= p for every path that succeeds by the task's own rule (``WaypointProgress``), including paths
+    that only graze the acceptance balls, and for the polyline through the centres; the primal-dual gap
+    is closed (ℓ is the true shortest length, not just some bound)."""
+    from usim.tasks._common import path_through_balls, polyline_length
+
+    rng = np.random.default_rng(3)
+    for _ in range(150):
+        n = int(rng.integers(1, 7))
+        centres = np.cumsum(rng.normal(0, rng.uniform(0.5, 3.0), (n, 3)), axis=0)
+        radii = rng.uniform(0.0, 2.0, n)
+        start = rng.normal(0, 3, 3)
+        contacts, upper, ell = path_through_balls(start, centres, radii)
+        assert np.all(np.linalg.norm(contacts - centres, axis=1) <= radii + 1e-9)
+        assert 0.0 <= ell <= upper <= ell + 1e-5 * max(1.0, upper)
+        assert polyline_length(np.vstack([start, centres])) >= ell - 1e-9
+        path = _visiting_path(rng, start, centres, radii, contacts)
+        progress = WaypointProgress(centres, 0.0, 0.0)
+        progress.radius = lambda i, r=radii: r[i]  # per-ball radii for this check
+        assert any(progress.update(p) for p in path), "the constructed path must succeed"
+        assert polyline_length(path) >= ell - 1e-9
+
+
+NAV_AND_TRANSPORT = PAPER_TASKS["navigation"] + PAPER_TASKS["transport"]
+
+
+def _regions(task, sim):
+    """(centres, radii) of the regions the vehicle's reference point must enter in order (see the tasks'
+    ``compute_shortest_path``)."""
+    if task.category == "transport":
+        from usim.tasks.transport import touch_reach
+
+        reach = touch_reach(sim.model, task.object_body)
+        return np.vstack([task.rest_pos, task.goal]), np.array([reach, reach + task.success_radius_m])
+    wps = task.waypoints(sim)
+    return wps, np.array([task.progress.radius(i) for i in range(len(wps))])
+
+
+@pytest.mark.parametrize("task_id", NAV_AND_TRANSPORT)
+def test_task_shortest_path_is_below_visiting_paths(task_id):
+    from usim.tasks._common import path_through_balls, polyline_length
+
+    sim, task = world(task_id)
+    rng = np.random.default_rng(11)
+    for seed in range(6):
+        sim.reset(seed)
+        ell = task.shortest_path_length(sim)
+        start = sim.robot_pose()[0]
+        centres, radii = _regions(task, sim)
+        contacts, upper, bound = path_through_balls(start, centres, radii)
+        assert ell == pytest.approx(bound) and upper - ell < 1e-4
+        assert polyline_length(np.vstack([start, centres])) >= ell
+        for _ in range(4):
+            assert polyline_length(_visiting_path(rng, start, centres, radii, contacts)) >= ell - 1e-9
+        if task.category == "navigation":  # grazing the balls succeeds by the task's own rule
+            path = _visiting_path(np.random.default_rng(0), start, centres, radii, contacts)
+            assert _fly_through(sim, task, list(path[1:])).success
+            assert task.metrics(sim)["path_length"] >= ell
+
+
+def test_path_length_integrates_every_control_step():
+    """The env's and the task's p are the polyline through the reference point at every control step."""
+    import usim
+    from usim.experts import make_expert
+
+    env = usim.make("InspectPipe-Pool", cameras=False)
+    obs, info = env.reset(seed=2)
+    expert = make_expert(env, noise=False, seed=2)
+    expert.reset(obs, info)
+    points = [info["robot_pos"]]
+    for _ in range(30):
+        obs, _r, term, trunc, info = env.step(expert.act(obs, info)[1])
+        points.append(info["robot_pos"])
+    p = float(np.linalg.norm(np.diff(np.array(points), axis=0), axis=1).sum())
+    assert p > 0.5
+    assert info["path_length"] == pytest.approx(p, rel=1e-9)
+    assert env.unwrapped.task.metrics(env.unwrapped.sim)["path_length"] == pytest.approx(p, rel=1e-9)
+    env.close()
+
+
+def _start_stats(task_id: str, seeds) -> list[tuple[float, float, float, bool, int]]:
+    """Per seed: (start → first region distance, its radius, ℓ, start visible, waypoints reached at reset),
+    with the env's water (so the visibility-limited ranges apply)."""
+    import usim
+
+    env = usim.make(task_id, cameras=False)
+    task, sim = env.unwrapped.task, env.unwrapped.sim
+    out = []
+    for s in seeds:
+        _obs, info = env.reset(seed=s)
+        pos = info["robot_pos"]
+        if task.category == "transport":  # the carried leg: object rest → basket point
+            d, r = float(np.linalg.norm(task.goal - task.rest_pos)), task.success_radius_m
+        else:
+            d, r = float(np.linalg.norm(task.waypoints(sim)[0] - pos)), task.progress.radius(0)
+        m = task.metrics(sim)
+        reached = int(getattr(task, "waypoint_index", 0))
+        out.append((d, r, info["shortest_path_length"], bool(m["start_visible"]), reached))
+    env.close()
+    return out
+
+
+def _check_starts(task_id: str, stats) -> None:
+    single = task_id.startswith("Goto") or task_id.startswith("Transfer")
+    for d, r, ell, visible, reached in stats:
+        assert visible, f"{task_id}: the start must see the target"
+        assert reached == 0, f"{task_id}: a waypoint reached at the start"
+        if single:  # the goal itself: well beyond the success radius
+            assert d >= max(3.0 * r, r + 2.0) - 1e-9, f"{task_id}: start {d:.2f} m from the goal (r = {r})"
+        else:  # the first waypoint: a real approach leg
+            assert d >= r + 1.0 - 1e-9, f"{task_id}: start {d:.2f} m from the first waypoint (r = {r})"
+        assert ell > 1.0
+
+
+@pytest.mark.parametrize("task_id", NAV_AND_TRANSPORT)
+def test_starts_are_never_next_to_the_goal(task_id):
+    _check_starts(task_id, _start_stats(task_id, range(30)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task_id", NAV_AND_TRANSPORT)
+def test_starts_are_never_next_to_the_goal_200_seeds(task_id):
+    _check_starts(task_id, _start_stats(task_id, range(200)))
 
 
 def test_tasks_of_one_scene_draw_different_episodes():

@@ -154,35 +154,70 @@ def polyline_length(points: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
 
 
-def shortest_path_through_balls(start, waypoints, radii, iterations: int = 50) -> float:
-    """Length of the shortest path from ``start`` that touches each waypoint's ball (centre, radius) in
-    order — ℓ of SPL for waypoint tasks, where reaching a waypoint means entering its radius.
+def path_through_balls(
+    start, waypoints, radii, max_iterations: int = 20000, rel_tol: float = 1e-7
+) -> tuple[np.ndarray, float, float]:
+    """The shortest path from ``start`` that enters each ball (centre c_i, radius r_i) in order.
 
-    The problem is convex (a sum of norms over points constrained to balls); block-coordinate descent moves
-    each contact point to the best spot on its ball given its neighbours, which converges to the optimum.
+    Returns (contact points x_i (N, 3), their path length U, a certified lower bound B) with
+    B <= the length of *every* path from ``start`` that enters the balls in order <= U, and U − B below
+    ``rel_tol`` · max(1, U) at convergence (a few hundred iterations on the tasks' layouts).
+
+    The problem — minimise Σ_i |x_i − x_{i−1}| (x_0 = start) subject to |x_i − c_i| <= r_i — is convex;
+    it is solved with the Chambolle–Pock primal–dual method (projections onto the balls and onto unit
+    balls only). Its dual variables u_i (|u_i| <= 1) give the bound by weak duality: for any feasible path,
+        Σ|x_i − x_{i−1}| >= Σ u_i·(x_i − x_{i−1}) = −u_1·x_0 + Σ_i x_i·w_i
+                         >= −u_1·x_0 + Σ_i (c_i·w_i − r_i |w_i|)
+    with w_i = u_i − u_{i+1} (u_{N+1} = 0). Any path visiting the balls in order — a robot's path through
+    positions sampled where success is judged — is at least B long, so S·ℓ/max(p, ℓ) with ℓ = B is a
+    true SPL term. Overlapping balls and a start inside the first ball are fine (segments of length 0).
     """
-    start = np.asarray(start, float)
-    centres = np.atleast_2d(np.asarray(waypoints, float))
-    radii = np.broadcast_to(np.asarray(radii, float), (len(centres),))
-    pts = centres.copy()
-    for _ in range(iterations):
-        for i in range(len(pts)):
-            prev = start if i == 0 else pts[i - 1]
-            if i == len(pts) - 1:
-                aim = prev  # the last ball: its point nearest to the previous contact
-            else:
-                a, b = prev, pts[i + 1]
-                ab = b - a
-                t = (
-                    0.0
-                    if not np.any(ab)
-                    else float(np.clip(np.dot(centres[i] - a, ab) / np.dot(ab, ab), 0, 1))
-                )
-                aim = a + t * ab  # the straight line prev → next, where it passes closest to this centre
-            off = aim - centres[i]
-            n = float(np.linalg.norm(off))
-            pts[i] = aim if n <= radii[i] else centres[i] + off * (radii[i] / n)
-    return polyline_length(np.vstack([start[None, :], pts]))
+    s = np.asarray(start, float)
+    c = np.atleast_2d(np.asarray(waypoints, float))
+    r = np.broadcast_to(np.asarray(radii, float), (len(c),)).astype(float)
+    if s.shape != (3,) or c.shape[1] != 3:
+        raise ValueError(f"start must be (3,) and waypoints (N, 3), got {s.shape} and {c.shape}")
+    if np.any(r < 0):
+        raise ValueError(f"radii must be >= 0, got {r}")
+
+    def to_balls(x):
+        off = x - c
+        n = np.linalg.norm(off, axis=1, keepdims=True)
+        return np.where(n <= r[:, None], x, c + off * (r[:, None] / np.maximum(n, 1e-300)))
+
+    def k_transpose(u):  # adjoint of the segment operator x -> (x_i − x_{i−1})
+        return u - np.vstack([u[1:], np.zeros((1, 3))])
+
+    def lower_bound(u):
+        w = k_transpose(u)
+        return float(-u[0] @ s + np.sum(np.einsum("ij,ij->i", c, w) - r * np.linalg.norm(w, axis=1)))
+
+    scale = 3.0  # metres per unit of the dual: balances the two step sizes (tau·sigma·|K|² < 1, |K| <= 2)
+    tau, sigma = 0.49 * scale, 0.49 / scale
+    x = to_balls(c.copy())
+    x_bar, u = x.copy(), np.zeros_like(c)
+    best_x, upper = x.copy(), polyline_length(np.vstack([s, x]))
+    lower = max(0.0, lower_bound(u))
+    for k in range(max_iterations):
+        u = u + sigma * np.diff(np.vstack([s, x_bar]), axis=0)
+        u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1.0)
+        x_new = to_balls(x - tau * k_transpose(u))
+        x_bar, x = 2.0 * x_new - x, x_new
+        if k % 10 == 0:
+            lower = max(lower, lower_bound(u))
+            length = polyline_length(np.vstack([s, x]))
+            if length < upper:
+                best_x, upper = x.copy(), length
+            if upper - lower <= rel_tol * max(1.0, upper):
+                break
+    return best_x, upper, min(lower, upper)
+
+
+def shortest_path_through_balls(start, waypoints, radii) -> float:
+    """ℓ of SPL for waypoint tasks: the certified lower bound of ``path_through_balls`` — never longer than
+    any path from ``start`` that enters each waypoint's ball in order, and equal to the shortest one up to
+    1e-7 relative."""
+    return path_through_balls(start, waypoints, radii)[2]
 
 
 # ---------------------------------------------------------------------------------------------- base

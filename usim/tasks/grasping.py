@@ -23,10 +23,10 @@ from usim.tasks.base import TaskStatus, register_task
 if TYPE_CHECKING:
     from usim.sim import Simulator
 
-# The locker sits this far under the scene's nominal floor: out of sight, but close, because MuJoCo scales
-# the cameras' near clip with the model's extent (a locker 80 m down put it at 5 cm: the wrist view lost
-# everything near the jaws).
-LOCKER_DEPTH = 4.0
+# The locker sits this far under the scene's nominal floor: below every terrain, out of every camera's
+# sight and out of the robot's reach. Its depth no longer touches rendering: the Simulator sets the cameras'
+# clip planes in metres after compile (``usim.scenes.base.set_clip_planes``), whatever the model's extent.
+LOCKER_DEPTH = 20.0
 HOLD_S = 3.0
 LIFT_M = 0.05
 SHIFT_M = 0.15

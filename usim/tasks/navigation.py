@@ -5,10 +5,11 @@
 * ``InspectPipe-Pool`` / ``InspectPipe-Sea`` — follow the pipe: waypoints every 2.5 / 3 m along a random
   section of it (random direction), 1 / 1.5 m above the pipe.
 * ``ScanShip-Ancient`` / ``ScanShip-Modern`` — circle the wreck: six waypoints around the hull at a
-  2 / 3 m stand-off, visited in a random direction from a random one; the last is beside the first.
+  2 / 2.5 m stand-off, visited in a random direction from a random one; the last is beside the first.
 
 Starts face the landmark (dock, tower, pipe, hull) within the episode's water visibility and are checked
-by ray casting to see it from the left camera. Success: every waypoint reached in order (intermediate
+by ray casting to see it from the left camera; they are never next to the goal (goto: >= ``min_start_m``,
+3x / 6x the success radius; waypoint tasks: >= the first waypoint's radius + 1 m). Success: every waypoint reached in order (intermediate
 ones within ``accept_radius_m``), the last within ``success_radius_m``. The CAP target is the next waypoint
 (orientation: the heading from the previous waypoint to it; goto tasks: facing the landmark).
 """
@@ -94,9 +95,16 @@ class WaypointTask(UsimTask):
         return out
 
     def start_range(self, sim: Simulator, lo: float, hi: float, margin: float = 0.0) -> tuple[float, float]:
-        """Start distance range [lo, hi] shrunk so the landmark (``margin`` m beyond the goal) stays within
-        90 % of the episode's visibility (5 % contrast); never below lo + 1 m."""
-        return lo, max(lo + 1.0, min(hi, 0.9 * self.visibility_m(sim) - margin))
+        """Start distance range [lo, hi], its top shrunk so the landmark (``margin`` m beyond the goal) stays
+        within 90 % of the episode's visibility (5 % contrast); never below ``lo`` (the minimum start
+        distance wins over visibility: a start inside or next to the success radius is no episode)."""
+        return lo, max(lo, min(hi, 0.9 * self.visibility_m(sim) - margin))
+
+    @property
+    def min_first_leg_m(self) -> float:
+        """The nearest a start may be to the first waypoint: its acceptance radius + 1 m (multi-waypoint
+        tasks; goto tasks use ``min_start_m``), so the first leg is a real approach."""
+        return self.progress.radius(0) + 1.0
 
 
 # ------------------------------------------------------------------------------------------------ goto
@@ -105,6 +113,7 @@ class GotoChargeStation(WaypointTask):
     scene = "charging_station"
     max_duration_s = 180.0
     success_radius_m = 1.0
+    min_start_m: ClassVar[float] = 6.0  # 6x the success radius
     instructions = (
         "Go to the charging station.",
         "Navigate to the solar charging station and hover over the charging pad.",
@@ -118,7 +127,7 @@ class GotoChargeStation(WaypointTask):
         goal = scene.dock_point(sim.model, sim.data)
         self.goal_yaw = _body_yaw(sim, "dock")
         self.set_waypoints(goal[None, :])
-        lo, hi = self.start_range(sim, 6.0, 14.0)
+        lo, hi = self.start_range(sim, self.min_start_m, 14.0)
         pad = sim.body_pose("dock")[0] + np.array([0.0, 0.0, 0.6])
         (x0, x1), (y0, y1) = scene.bounds
 
@@ -141,6 +150,7 @@ class GotoWaterTower(WaypointTask):
     max_duration_s = 180.0
     success_radius_m = 1.5
     standoff_m: ClassVar[float] = 1.5  # goal distance from the tower wall
+    min_start_m: ClassVar[float] = 4.5  # 3x the success radius: never a start next to the goal
     instructions = (
         "Go to the water tower.",
         "Navigate to the water tower in the lake.",
@@ -154,7 +164,7 @@ class GotoWaterTower(WaypointTask):
         axis = scene.tower_axis(sim.model, sim.data)
         ring = scene.tower_radius + self.standoff_m
         # Keep the tower wall (standoff beyond the goal) within visibility.
-        lo, hi = self.start_range(sim, 3.0, 10.0, margin=self.standoff_m)
+        lo, hi = self.start_range(sim, self.min_start_m, 10.0, margin=self.standoff_m)
         z_lo, z_hi = scene.floor_z + 1.5, scene.surface_z - 1.5
 
         def sample(rng):
@@ -203,6 +213,10 @@ class InspectPipe(WaypointTask):
         route = resample_polyline(scene.pipe_route(sim.model, sim.data), self.spacing_m)
         n = min(self.n_waypoints, len(route))
         (x0, x1), (y0, y1) = scene.bounds
+        self.set_waypoints(route[:n])  # radii known before the section is drawn
+        # Back from the first waypoint: beyond its radius + 1 m, the pipe under it within 90 % visibility.
+        lo = self.min_first_leg_m
+        hi = max(lo, min(lo + 2.0, 0.9 * self.visibility_m(sim) - self.inspect_height))
         for _ in range(20):
             i0 = int(rng.integers(0, len(route) - n + 1))
             section = route[i0 : i0 + n]
@@ -212,7 +226,7 @@ class InspectPipe(WaypointTask):
             back[2] = 0.0
             back /= np.linalg.norm(back)
             first = section[0] + np.array([0.0, 0.0, self.inspect_height])
-            probe = first + back * 2.0
+            probe = first + back * lo
             if x0 <= probe[0] <= x1 and y0 <= probe[1] <= y1:
                 break
         wps = section + np.array([0.0, 0.0, self.inspect_height])
@@ -222,7 +236,7 @@ class InspectPipe(WaypointTask):
 
         def sample(rng):
             for _ in range(30):
-                pos = first + back * rng.uniform(1.5, 3.5) + side * rng.uniform(-1.0, 1.0)
+                pos = first + back * rng.uniform(lo, hi) + side * rng.uniform(-1.0, 1.0)
                 pos[2] += rng.uniform(-0.3, 0.5)
                 pos[2] = min(pos[2], scene.surface_z - 0.8)
                 if x0 <= pos[0] <= x1 and y0 <= pos[1] <= y1:
@@ -308,11 +322,12 @@ class ScanShip(WaypointTask):
         out = first[:2] - hull.center[:2]
         out = np.array([*out / np.linalg.norm(out), 0.0])
         look = np.array([hull.center[0], hull.center[1], hull.center[2] + 0.5 * hull.height])
+        lo = self.min_first_leg_m  # outside the first waypoint's radius + 1 m
 
         def sample(rng):
             pos = (
                 first
-                + out * rng.uniform(1.5, 3.5)
+                + out * rng.uniform(lo, lo + 2.0)
                 + np.array([-out[1], out[0], 0.0]) * rng.uniform(-1.5, 1.5)
             )
             pos[2] += rng.uniform(-0.5, 0.8)
