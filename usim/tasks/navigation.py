@@ -9,9 +9,10 @@
 
 Starts face the landmark (dock, tower, pipe, hull) within the episode's water visibility and are checked
 by ray casting to see it from the left camera; they are never next to the goal (goto: >= ``min_start_m``,
-3x / 6x the success radius; waypoint tasks: >= the first waypoint's radius + 1 m). Success: every waypoint reached in order (intermediate
-ones within ``accept_radius_m``), the last within ``success_radius_m``. The CAP target is the next waypoint
-(orientation: the heading from the previous waypoint to it; goto tasks: facing the landmark).
+3x / 6x the success radius; waypoint tasks: >= the first waypoint's radius + 1 m). Success: every
+waypoint reached in order (intermediate ones within ``accept_radius_m``), the last within
+``success_radius_m``. The CAP target is the next waypoint (orientation: the heading from the previous
+waypoint to it; goto tasks: facing the landmark).
 """
 
 from __future__ import annotations
