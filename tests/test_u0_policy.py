@@ -149,3 +149,32 @@ def test_u0_full_on_meta_device_size_and_breakdown():
         "cap": _count(p.cap),
     }
     assert sum(parts.values()) == total
+
+
+def test_groot_checkpoint_folder_initialises_backbone_and_action_head(tmp_path, tiny):
+    """A folder in GR00T N1.5's naming (written from a policy) loads back into every mapped weight."""
+    from safetensors.torch import save_file
+
+    from u0.groot_weights import export_groot_state
+
+    folder = tmp_path / "groot"
+    folder.mkdir()
+    state = {k: v.contiguous() for k, v in export_groot_state(tiny).items()}
+    assert any(k.startswith("backbone.eagle_model.language_model.model.layers.") for k in state)
+    assert "action_head.model.timestep_encoder.timestep_embedder.linear_1.weight" in state
+    save_file(state, str(folder / "model-00001-of-00001.safetensors"))
+    fresh = _tiny(
+        overrides=[
+            f"policy.backbone.checkpoint={folder}",
+            f"policy.action_head_checkpoint={folder}",
+            "policy.backbone.tokenizer=byte",
+        ]
+    )
+    for name, value in tiny.state_dict().items():
+        if not name.startswith("cap."):
+            assert torch.equal(fresh.state_dict()[name], value), name
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    save_file({k: v for k, v in state.items() if "layers.1." not in k}, str(broken / "model.safetensors"))
+    with pytest.raises(KeyError, match="not found"):
+        _tiny(overrides=[f"policy.backbone.checkpoint={broken}", "policy.backbone.tokenizer=byte"])

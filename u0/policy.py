@@ -48,6 +48,9 @@ class U0Config:
     sensor_encoder: dict[str, Any] = field(default_factory=lambda: {"name": "category_mlp"})
     action_expert: dict[str, Any] = field(default_factory=lambda: {"name": "flow_dit"})
     head: dict[str, Any] | None = field(default_factory=lambda: {"name": "cap"})
+    # A local GR00T N1.5 folder whose action_head.* initialises the DiT and the embodiment MLPs (the
+    # backbone reads its own part through backbone.checkpoint).
+    action_head_checkpoint: str | None = None
 
 
 def _split(part: Mapping[str, Any] | None, kind: str) -> tuple[str, dict[str, Any]]:
@@ -94,6 +97,10 @@ class U0Policy(BasePolicy):
                 "head", name, in_dim=self.backbone.hidden_size, out_dim=config.target_dim, **opts
             )
         self.processor = ObservationProcessor.for_backbone(self.backbone)
+        if config.action_head_checkpoint:
+            from u0.groot_weights import load_groot_action_head
+
+            load_groot_action_head(self, config.action_head_checkpoint)
 
     # --- dataset contract -------------------------------------------------------------------------
     def dataset_features(self) -> list[str]:
@@ -185,6 +192,7 @@ class U0Policy(BasePolicy):
     def config_for_loading(cls, config: U0Config, folder: Path) -> U0Config:
         """The checkpoint's own weights replace pretrained ones: do not read the GR00T folder again."""
         config = copy.deepcopy(config)
+        config.action_head_checkpoint = None
         if config.backbone.get("checkpoint"):
             config.backbone["checkpoint"] = None
         if (folder / TOKENIZER_DIR).is_dir():

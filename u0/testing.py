@@ -64,7 +64,7 @@ def _episode_code(index: int) -> np.ndarray:
 def synthetic_action(phase: np.ndarray, code: np.ndarray) -> np.ndarray:
     """Deterministic smooth label: (T,) phase in [0, 1] and the episode code -> (T, 13) in [-1, 1]."""
     j = np.arange(ACTION_DIM)
-    freq = 0.5 + 0.1 * j
+    freq = 0.25 + 0.05 * j  # under one period per episode: smooth, but no two dims alike
     offset = code[j % 3] * (1.0 + 0.2 * j)
     return (0.8 * np.sin(2 * math.pi * freq[None] * phase[:, None] + offset[None])).astype(np.float32)
 

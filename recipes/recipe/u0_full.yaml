@@ -21,6 +21,7 @@ policy:
   max_state_dim: 64
   max_action_dim: 32
   embodiment_id: 31          # GR00T's "new embodiment" slot
+  action_head_checkpoint: ${policy.backbone.checkpoint}   # the same GR00T folder
   state_transform: sincos
   normalization:
     observation.state: identity

@@ -15,6 +15,7 @@ policy:
   max_state_dim: 64
   max_action_dim: 32
   embodiment_id: 0
+  action_head_checkpoint: null   # a GR00T-format folder to initialise the DiT from (docs/u0.md)
   state_transform: sincos
   normalization:
     observation.state: identity
@@ -22,6 +23,8 @@ policy:
     observation.target_pose: min_max
   backbone:
     name: tiny
+    checkpoint: null       # a GR00T-format folder with the backbone weights
+    tokenizer: null        # null = the byte tokenizer (no files needed)
     tune_vision: true
     tune_lm: true
   sensor_encoder:
@@ -45,3 +48,8 @@ policy:
     name: cap
     weight: 1.0
     dropout: 0.0
+    # At 128-d the authors' ratios (D/2, D/4 | D/8 | D/8, D/16) leave 16- and 8-wide MLP layers that learn
+    # slowly from scratch; twice the authors' ratios keep the same structure and learn ~3x faster.
+    conv_dims: [128, 64]
+    att_dim: 32
+    mlp_dims: [64, 32]

@@ -45,6 +45,7 @@ class HFVLMBackbone(Backbone):
         self,
         model_class: str = "SmolVLMModel",
         config: dict[str, Any] | None = None,
+        checkpoint: str | None = None,
         num_cameras: int = 2,
         max_text_tokens: int = 48,
         tokenizer: str | None = None,
@@ -59,14 +60,20 @@ class HFVLMBackbone(Backbone):
             raise KeyError(f"unknown HF VLM class {model_class!r}; supported: {', '.join(valid)}")
         model_cls = getattr(transformers, model_class)
         config_cls = getattr(transformers, model_class.replace("Model", "Config"))
-        cfg = config_cls(**(config or _TINY_SMOLVLM))
-        cfg._attn_implementation = "sdpa"
-        self.model = model_cls(cfg)
+        if checkpoint:  # a local Hugging Face folder (config.json + safetensors); never the hub
+            self.model = model_cls.from_pretrained(
+                checkpoint, local_files_only=True, attn_implementation="sdpa"
+            )
+            cfg = self.model.config
+        else:
+            cfg = config_cls(**(config or _TINY_SMOLVLM))
+            cfg._attn_implementation = "sdpa"
+            self.model = model_cls(cfg)
         self.hidden_size = cfg.text_config.hidden_size
         self.image_size = cfg.vision_config.image_size
         self.num_cameras = num_cameras
         self.max_text_tokens = max_text_tokens
-        self.tokenizer = make_tokenizer(tokenizer)
+        self.tokenizer = make_tokenizer(tokenizer if tokenizer is not None else checkpoint)
         self.set_trainable(tune_vision, tune_lm)
 
     def vision_modules(self):

@@ -229,7 +229,7 @@ def train(cfg: DictConfig) -> Path:
                                 )
                             )
                         raise NonFiniteLossError(
-                            f"non-finite loss ({float(loss)}) at step {step + 1}; training stopped, "
+                            f"non-finite loss ({float(loss.detach())}) at step {step + 1}; training stopped, "
                             f"last good checkpoint: {where}"
                         )
                     accelerator.backward(loss)
