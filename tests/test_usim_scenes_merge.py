@@ -141,9 +141,19 @@ def test_scene_merge_keeps_collisions_and_cuts_draws(name):
     # the added meshes are looks only; hidden originals are exactly the merged ones
     meshes = np.flatnonzero(merged.geom_type == G.mjGEOM_MESH)
     assert np.all(merged.geom_contype[meshes] == 0) and np.all(merged.geom_conaffinity[meshes] == 0)
-    hidden = merged.geom_group == HIDDEN_GROUP
+    hfield = merged.geom_type == G.mjGEOM_HFIELD
+    hidden = (merged.geom_group == HIDDEN_GROUP) & ~hfield
     hidden_bodies = set(merged.geom_bodyid[hidden])
     assert hidden_bodies <= set(merged.geom_bodyid[meshes])
+    if hfield.any():  # terrain: the full grid collides unseen, a coarser copy is drawn and never collides
+        drawn_hf = np.flatnonzero(hfield & (merged.geom_group <= 2))
+        phys_hf = np.flatnonzero(hfield & (merged.geom_contype != 0))
+        assert len(drawn_hf) == 1 and len(phys_hf) == 1
+        assert merged.geom_contype[drawn_hf[0]] == 0 and merged.geom_group[phys_hf[0]] == HIDDEN_GROUP
+        assert (
+            merged.hfield_nrow[merged.geom_dataid[drawn_hf[0]]]
+            < merged.hfield_nrow[merged.geom_dataid[phys_hf[0]]]
+        )
     print(f"{name}: drawn geoms {_drawn(plain)} -> {_drawn(merged)}")
     assert _drawn(merged) <= DRAWN_BUDGET
     assert _drawn(merged) < _drawn(plain)

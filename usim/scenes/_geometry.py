@@ -183,6 +183,7 @@ class Terrain:
     half_x: float
     half_y: float
     center: tuple[float, float] = (0.0, 0.0)
+    visual_error_m: float = 0.0  # largest gap between the drawn and the physical surface (see add_terrain)
 
     def height(self, x: float, y: float) -> float:
         """Bilinear floor height at (x, y); outside the field, the nearest edge value."""
@@ -199,6 +200,13 @@ class Terrain:
         return float(top * (1 - tv) + bottom * tv)
 
 
+# Heightfield triangles are what the cameras pay most for once the props are merged: two 128² cameras spent
+# ~3.5 ms CPU on a 48 x 48 field and ~1.4 ms on a 32 x 32 one (ancient wreck and lake worlds, llvmpipe), so
+# the cameras see a 32 x 32 resampling of the terrain while physics keeps the full grid (hidden, group 3).
+VISUAL_TERRAIN_GRID = 32
+HIDDEN_GROUP = 3  # not drawn by usim.render (MjvOption shows groups 0-2); still collides and blocks mj_ray
+
+
 def add_terrain(
     spec: mujoco.MjSpec,
     name: str,
@@ -209,9 +217,43 @@ def add_terrain(
     center: tuple[float, float] = (0.0, 0.0),
     base_thickness: float = 1.0,
     friction: float = 1.0,
+    visual_grid: int | None = VISUAL_TERRAIN_GRID,
 ) -> Terrain:
-    """Add a heightfield geom whose surface follows ``heights`` (absolute z, metres)."""
+    """Add a heightfield geom whose surface follows ``heights`` (absolute z, metres).
+
+    With ``visual_grid`` smaller than the grid of ``heights``, that geom collides but is hidden, and a
+    visual-only heightfield ``<name>_visual`` of visual_grid x visual_grid samples of the same surface
+    (bilinear, corners shared) is what the cameras draw; ``Terrain.visual_error_m`` says how far apart
+    the two get. None: one heightfield does both.
+    """
     heights = np.asarray(heights, dtype=float)
+    terrain = _add_hfield(
+        spec, name, heights, half_x, half_y, material_name, center, base_thickness, friction
+    )
+    nrow, ncol = heights.shape
+    if visual_grid is None or visual_grid >= min(nrow, ncol):
+        return terrain
+    xs = center[0] + np.linspace(-half_x, half_x, visual_grid)
+    ys = center[1] + np.linspace(-half_y, half_y, visual_grid)
+    coarse = np.array([[terrain.height(x, y) for x in xs] for y in ys])
+    visual = _add_hfield(
+        spec, f"{name}_visual", coarse, half_x, half_y, material_name, center, base_thickness, friction
+    )
+    collision = spec.geoms[-2]
+    collision.group = HIDDEN_GROUP
+    look = spec.geoms[-1]
+    look.contype = 0
+    look.conaffinity = 0
+    # how far the drawn surface strays from the physical one, on a grid 4x finer than the physical one
+    fx = center[0] + np.linspace(-half_x, half_x, 4 * ncol)
+    fy = center[1] + np.linspace(-half_y, half_y, 4 * nrow)
+    error = max(abs(terrain.height(x, y) - visual.height(x, y)) for x in fx for y in fy)
+    return Terrain(terrain.heights, half_x, half_y, center, visual_error_m=float(error))
+
+
+def _add_hfield(
+    spec, name, heights, half_x, half_y, material_name, center, base_thickness, friction
+) -> Terrain:
     nrow, ncol = heights.shape
     z_min, z_max = float(heights.min()), float(heights.max())
     elevation = max(z_max - z_min, 1e-3)
