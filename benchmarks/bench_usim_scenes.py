@@ -11,11 +11,16 @@ rounds), the render + optics share of it (``sim.render_cameras`` alone), env ste
 ``1000 / CPU ms`` = steps/s one idle core would give. On a shared machine the CPU figures are the stable
 ones (wall clock depends on the load; it is printed at start and end). Tasks are measured round robin
 (one round of every task, then the next), so a load change hits them all alike.
+
+``--compare-before`` also builds every task world as it was before the render-cost work (no per-body
+visual merging, the cameras drawing the full-resolution terrain) and measures it in the same rounds,
+interleaved, so the before/after columns share the load.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import time
@@ -25,7 +30,20 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 import usim  # noqa: E402
+from usim.scenes import _geometry  # noqa: E402
+from usim.scenes._common import ProceduralScene  # noqa: E402
 from usim.tasks import list_tasks  # noqa: E402
+
+
+@contextlib.contextmanager
+def unoptimised_worlds():
+    """Build scenes as before the render-cost work: every primitive its own draw, one full terrain."""
+    saved = ProceduralScene.merge_visuals, _geometry.VISUAL_TERRAIN_GRID
+    ProceduralScene.merge_visuals, _geometry.VISUAL_TERRAIN_GRID = False, None
+    try:
+        yield
+    finally:
+        ProceduralScene.merge_visuals, _geometry.VISUAL_TERRAIN_GRID = saved
 
 
 def paper_tasks() -> list[str]:
@@ -86,6 +104,9 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5, help="rounds per task (median taken)")
     ap.add_argument("--steps", type=int, default=10, help="env steps per round")
     ap.add_argument("--target", type=float, default=60.0, help="env steps/s target (CPU ms = 1000/target)")
+    ap.add_argument(
+        "--compare-before", action="store_true", help="also measure the unmerged, full-terrain worlds"
+    )
     args = ap.parse_args()
     tasks = args.tasks or paper_tasks()
     valid = list_tasks()
@@ -94,31 +115,52 @@ def main() -> None:
             raise SystemExit(f"unknown task {t!r}; valid: {valid}")
     load0 = os.getloadavg()[0]
     benches = [TaskBench(t, args.size) for t in tasks]
+    before: list[TaskBench] = []
+    if args.compare_before:
+        with unoptimised_worlds():
+            before = [TaskBench(t, args.size) for t in tasks]
     for _ in range(args.repeats):
-        for b in benches:
+        for i, b in enumerate(benches):
             b.round(args.steps)
+            if before:
+                before[i].round(args.steps)
     print(
         f"{len(tasks)} tasks, two {args.size}² cameras + underwater optics per env step; median of "
         f"{args.repeats} rounds x {args.steps} steps; {os.cpu_count()} CPUs, load average "
         f"{load0:.1f} at start, {os.getloadavg()[0]:.1f} at end"
     )
-    print(
-        "| task | scene | drawn geoms | CPU ms / env step | of which render + optics | wall steps/s "
-        f"| steps/s (1000 / CPU ms) | >= {args.target:g}/s |"
-    )
-    print("|---|---|---|---|---|---|---|---|")
     rows = [b.row() for b in benches]
-    for r in rows:
-        ok = "yes" if r["cpu_rate"] >= args.target else "NO"
+    if before:
         print(
-            f"| {r['task']} | {r['scene']} | {r['geoms']} | {r['cpu_ms']:.2f} | {r['render_ms']:.2f} | "
-            f"{r['wall_rate']:.0f} | {r['cpu_rate']:.0f} | {ok} |"
+            "| task | drawn geoms before -> now | CPU ms / env step before -> now | render + optics "
+            "before -> now | steps/s (1000 / CPU ms) before -> now | wall steps/s now "
+            f"| >= {args.target:g}/s |"
         )
+        print("|---|---|---|---|---|---|---|")
+        for r, o in zip(rows, (b.row() for b in before), strict=True):
+            ok = "yes" if r["cpu_rate"] >= args.target else "NO"
+            print(
+                f"| {r['task']} | {o['geoms']} -> {r['geoms']} | {o['cpu_ms']:.2f} -> {r['cpu_ms']:.2f} | "
+                f"{o['render_ms']:.2f} -> {r['render_ms']:.2f} | "
+                f"{o['cpu_rate']:.0f} -> {r['cpu_rate']:.0f} | {r['wall_rate']:.0f} | {ok} |"
+            )
+    else:
+        print(
+            "| task | scene | drawn geoms | CPU ms / env step | of which render + optics | wall steps/s "
+            f"| steps/s (1000 / CPU ms) | >= {args.target:g}/s |"
+        )
+        print("|---|---|---|---|---|---|---|---|")
+        for r in rows:
+            ok = "yes" if r["cpu_rate"] >= args.target else "NO"
+            print(
+                f"| {r['task']} | {r['scene']} | {r['geoms']} | {r['cpu_ms']:.2f} | {r['render_ms']:.2f} | "
+                f"{r['wall_rate']:.0f} | {r['cpu_rate']:.0f} | {ok} |"
+            )
     worst = max(rows, key=lambda r: r["cpu_ms"])
     print(
         f"worst: {worst['task']} {worst['cpu_ms']:.2f} CPU ms per env step = {worst['cpu_rate']:.0f} steps/s"
     )
-    for b in benches:
+    for b in (*benches, *before):
         b.env.close()
 
 

@@ -217,15 +217,18 @@ def add_terrain(
     center: tuple[float, float] = (0.0, 0.0),
     base_thickness: float = 1.0,
     friction: float = 1.0,
-    visual_grid: int | None = VISUAL_TERRAIN_GRID,
+    visual_grid: int | None = -1,
 ) -> Terrain:
     """Add a heightfield geom whose surface follows ``heights`` (absolute z, metres).
 
     With ``visual_grid`` smaller than the grid of ``heights``, that geom collides but is hidden, and a
     visual-only heightfield ``<name>_visual`` of visual_grid x visual_grid samples of the same surface
     (bilinear, corners shared) is what the cameras draw; ``Terrain.visual_error_m`` says how far apart
-    the two get. None: one heightfield does both.
+    the two get. None: one heightfield does both; -1: the module's ``VISUAL_TERRAIN_GRID`` (read at
+    call time, so a benchmark can set it to None to build the single-heightfield world).
     """
+    if visual_grid == -1:
+        visual_grid = VISUAL_TERRAIN_GRID
     heights = np.asarray(heights, dtype=float)
     terrain = _add_hfield(
         spec, name, heights, half_x, half_y, material_name, center, base_thickness, friction
