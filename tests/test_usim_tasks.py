@@ -540,3 +540,38 @@ def test_tasks_of_one_scene_draw_different_episodes():
     a_sim.reset(21)
     b_sim.reset(21)
     assert not np.allclose(a_sim.robot_pose()[0], b_sim.robot_pose()[0])
+
+
+def test_touch_reach_bounds_every_arm_pose():
+    """``touch_reach``'s robot part bounds every robot geom's farthest point over random joint values, and
+    is not loose (random poses come within 20 %: the chain sum ignores that offsets are not collinear)."""
+    import mujoco
+
+    from usim.tasks._common import _geoms_reach, touch_reach
+
+    sim, task = world("PickRed-Shallow")
+    sim.reset(0)
+    m = mujoco.MjData(sim.model)
+    model = sim.model
+    rov = model.body("rov").id
+    bound = _geoms_reach(model, rov)
+    robot_geoms = [g for g in range(model.ngeom) if model.body_rootid[model.geom_bodyid[g]] == rov]
+    joints = [j for j in range(model.njnt) if model.body_rootid[model.jnt_bodyid[j]] == rov]
+    joints = [
+        j for j in joints if model.jnt_type[j] in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+    ]
+    rng = np.random.default_rng(0)
+    seen = 0.0
+    for _ in range(300):
+        m.qpos[:] = sim.data.qpos
+        for j in joints:
+            lo, hi = model.jnt_range[j]
+            m.qpos[model.jnt_qposadr[j]] = rng.uniform(lo, hi)
+        mujoco.mj_kinematics(model, m)
+        far = np.linalg.norm(m.geom_xpos[robot_geoms] - m.xpos[rov], axis=1) + model.geom_rbound[robot_geoms]
+        seen = max(seen, float(far.max()))
+        assert far.max() <= bound + 1e-9
+    assert seen >= 0.8 * bound
+    assert touch_reach(model, task.object_body) > bound
+    with pytest.raises(KeyError):
+        touch_reach(model, "no_such_body")

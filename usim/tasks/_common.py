@@ -339,6 +339,52 @@ class UsimTask(Task):
         self.start_pos, self.start_yaw = np.asarray(fallback[0], float), float(fallback[1])
 
 
+def _body_reach(model: mujoco.MjModel, body: int, root: int) -> float:
+    """Upper bound of the distance from ``root``'s origin to ``body``'s origin over every joint value:
+    the chain's offsets (+ twice a hinge/ball anchor's offset, + a slide's longest travel)."""
+    total = 0.0
+    while body != root:
+        total += float(np.linalg.norm(model.body_pos[body]))
+        for j in range(model.body_jntadr[body], model.body_jntadr[body] + model.body_jntnum[body]):
+            total += 2.0 * float(np.linalg.norm(model.jnt_pos[j]))
+            if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE:
+                total += float(np.max(np.abs(model.jnt_range[j])))
+        body = int(model.body_parentid[body])
+        if body == 0:
+            raise ValueError("body is not below the given root")
+    return total
+
+
+def _geoms_reach(model: mujoco.MjModel, root: int) -> float:
+    """Upper bound of the distance from ``root``'s origin to any point of any geom of its subtree."""
+    best = 0.0
+    for g in range(model.ngeom):
+        b = int(model.geom_bodyid[g])
+        if not _below(model, b, root):
+            continue
+        reach = _body_reach(model, b, root) + float(np.linalg.norm(model.geom_pos[g])) + model.geom_rbound[g]
+        best = max(best, float(reach))
+    return best
+
+
+def _below(model: mujoco.MjModel, body: int, root: int) -> bool:
+    while body > 0:
+        if body == root:
+            return True
+        body = int(model.body_parentid[body])
+    return False
+
+
+def touch_reach(model: mujoco.MjModel, object_body: str, robot_body: str = "rov") -> float:
+    """How far the robot's reference point can be from an object's origin while any robot geom touches
+    any of the object's geoms (a bound over every arm pose: geometry, not the expert's habits)."""
+    rov = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, robot_body)
+    obj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, object_body)
+    if rov < 0 or obj < 0:
+        raise KeyError(f"no body {robot_body!r} or {object_body!r} in the model")
+    return _geoms_reach(model, rov) + _geoms_reach(model, obj)
+
+
 def task_salt(task_id: str) -> int:
     """A stable 32-bit number from a task id (hashlib, not ``hash()``: identical across processes)."""
     return int.from_bytes(hashlib.sha256(str(task_id).encode()).digest()[:4], "little")

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from usim.objects import OBJECTS, add_object, object_def
-from usim.tasks._common import HoldTimer, UsimTask, heading_to, relocated, yaw_quat
+from usim.tasks._common import HoldTimer, UsimTask, heading_to, relocated, touch_reach, yaw_quat
 from usim.tasks.base import TaskStatus, register_task
 
 if TYPE_CHECKING:
@@ -177,6 +177,14 @@ class GraspTask(UsimTask):
         holding = self.holding(sim)
         success = self.timer.update(sim.time, holding)
         return TaskStatus(success=success, stage_success=holding, failure=out_of_area(sim))
+
+    def compute_shortest_path(self, sim: Simulator) -> float:
+        """ℓ: the straight line from the start until the robot can first touch the object (``touch_reach``
+        from its rest position; the jaws must touch it to grasp) — no grasp is possible on a shorter path."""
+        return max(
+            0.0,
+            float(np.linalg.norm(self.start_pos - self.rest_pos)) - touch_reach(sim.model, self.object_body),
+        )
 
     def metrics(self, sim: Simulator) -> dict[str, float]:
         out = super().metrics(sim)
