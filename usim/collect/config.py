@@ -36,8 +36,8 @@ class CollectConfig:
     source: str = "usim"  # usim | fake
     noise: bool = True  # the expert's noise injection
     crf: int = 30  # h264 quality
-    streaming: bool = False  # lerobot's streaming encoder instead of PNG staging (see writer.py)
-    codec_preset: str = "veryfast"  # libx264 speed preset: ~1.5x medium's speed at about the same size here
+    streaming: bool = True  # lerobot's streaming encoder (False: PNG staging, then encode; see writer.py)
+    codec_preset: str = "ultrafast"  # libx264 preset: least CPU per frame; ~1.5x veryfast's file size
     keep_shards: bool = False  # keep the per-worker segment datasets after the merge
     test_fraction: float = 0.23
     progress: bool = True

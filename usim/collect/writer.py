@@ -3,11 +3,11 @@
 Written only through lerobot's own API (``LeRobotDataset.create`` / ``add_frame`` / ``save_episode`` /
 ``finalize``) in h264 (not lerobot's AV1 default: h264 decodes safely in forked DataLoader workers).
 
-Two lerobot write paths, ``streaming`` picks one. Default (False): frames are staged as PNGs by two
-image-writer threads and encoded at ``save_episode``; measured here ~10% less CPU per frame than
-streaming (whose encoder threads compute running quantile stats on every frame) and it can never drop
-frames. Streaming (True) feeds encoder threads directly; lerobot drops frames when their queue is full, so
-the queue is unbounded here and every save checks nothing was dropped.
+Two lerobot write paths, ``streaming`` picks one. Streaming (default) feeds per-camera encoder threads
+directly; on fresh 128² renders it measured ~2 CPU ms/frame cheaper and faster in wall time than PNG
+staging (frames written as PNGs by two image-writer threads, encoded at ``save_episode``). lerobot's
+streaming encoder drops frames when its queue is full (it was made for live robots), so the queue is
+unbounded here and every save checks that nothing was dropped; the merge checks video length too.
 """
 
 from __future__ import annotations
@@ -58,8 +58,8 @@ class SegmentWriter:
         image_size: int,
         segment_episodes: int,
         crf: int = 30,
-        codec_preset: str | None = "veryfast",
-        streaming: bool = False,
+        codec_preset: str | None = "ultrafast",
+        streaming: bool = True,
     ):
         self.segments_dir = segments_dir
         self.prefix = prefix
