@@ -161,3 +161,15 @@ def test_scene_merge_keeps_collisions_and_cuts_draws(name):
 
 def test_merge_is_on_by_default():
     assert ProceduralScene.merge_visuals is True
+
+
+def test_drawn_terrain_stays_close_to_the_physical_one():
+    for name in ("seabed", "ancient_wreck"):
+        scene = get_scene(name)()
+        scene.build(mujoco.MjSpec(), np.random.default_rng(0))
+        t = scene.terrain
+        pts = np.random.default_rng(0).uniform(-1, 1, size=(200, 2)) * [t.half_x, t.half_y]
+        np.testing.assert_allclose(t.heights_at(pts[:, 0], pts[:, 1]), [t.height(*p) for p in pts])
+        # worst gap anywhere (the steep rim); the work areas are flat, where both agree exactly
+        assert 0.0 < t.visual_error_m < 0.4
+        assert abs(t.height(0.0, 0.0) - scene.floor_height(0.0, 0.0)) < 0.01

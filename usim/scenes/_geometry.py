@@ -185,6 +185,23 @@ class Terrain:
     center: tuple[float, float] = (0.0, 0.0)
     visual_error_m: float = 0.0  # largest gap between the drawn and the physical surface (see add_terrain)
 
+    def heights_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """``height`` for arrays of points (same bilinear rule, vectorised)."""
+        nrow, ncol = self.heights.shape
+        u = np.clip(
+            (np.asarray(x) - self.center[0] + self.half_x) / (2 * self.half_x) * (ncol - 1), 0, ncol - 1
+        )
+        v = np.clip(
+            (np.asarray(y) - self.center[1] + self.half_y) / (2 * self.half_y) * (nrow - 1), 0, nrow - 1
+        )
+        c0 = np.minimum(u.astype(int), ncol - 2)
+        r0 = np.minimum(v.astype(int), nrow - 2)
+        tu, tv = u - c0, v - r0
+        h = self.heights
+        top = h[r0, c0] * (1 - tu) + h[r0, c0 + 1] * tu
+        bottom = h[r0 + 1, c0] * (1 - tu) + h[r0 + 1, c0 + 1] * tu
+        return top * (1 - tv) + bottom * tv
+
     def height(self, x: float, y: float) -> float:
         """Bilinear floor height at (x, y); outside the field, the nearest edge value."""
         nrow, ncol = self.heights.shape
@@ -238,7 +255,8 @@ def add_terrain(
         return terrain
     xs = center[0] + np.linspace(-half_x, half_x, visual_grid)
     ys = center[1] + np.linspace(-half_y, half_y, visual_grid)
-    coarse = np.array([[terrain.height(x, y) for x in xs] for y in ys])
+    gx, gy = np.meshgrid(xs, ys)  # rows along +y, columns along +x, as the heightfield
+    coarse = terrain.heights_at(gx, gy)
     visual = _add_hfield(
         spec, f"{name}_visual", coarse, half_x, half_y, material_name, center, base_thickness, friction
     )
@@ -248,9 +266,10 @@ def add_terrain(
     look.contype = 0
     look.conaffinity = 0
     # how far the drawn surface strays from the physical one, on a grid 4x finer than the physical one
-    fx = center[0] + np.linspace(-half_x, half_x, 4 * ncol)
-    fy = center[1] + np.linspace(-half_y, half_y, 4 * nrow)
-    error = max(abs(terrain.height(x, y) - visual.height(x, y)) for x in fx for y in fy)
+    fx, fy = np.meshgrid(
+        center[0] + np.linspace(-half_x, half_x, 4 * ncol), center[1] + np.linspace(-half_y, half_y, 4 * nrow)
+    )
+    error = np.abs(terrain.heights_at(fx, fy) - visual.heights_at(fx, fy)).max()
     return Terrain(terrain.heights, half_x, half_y, center, visual_error_m=float(error))
 
 
