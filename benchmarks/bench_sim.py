@@ -6,7 +6,8 @@ Rows: raw ``mj_step`` (no hydrodynamics: the floor), ``Simulator.step`` with the
 step (default) and every 2nd/4th step, then ``UsimEnv.step`` without cameras, with two 128² cameras raw, and
 with two 128² cameras + underwater optics (the collection setting). The rows are measured interleaved
 (round robin, ``--repeats`` rounds) and each figure is the median over rounds, so a load change on a shared
-machine hits all rows alike; compare rows of one run.
+machine hits all rows alike; compare rows of one run. The last column, CPU ms this process spent per
+control step (llvmpipe's render threads included), is the load-robust figure.
 """
 
 from __future__ import annotations
@@ -79,21 +80,24 @@ def main() -> None:
         rows[label] = (run_env, None, env.control_dt)
 
     rates: dict[str, list[float]] = {k: [] for k in rows}
+    cpu_ms: dict[str, list[float]] = {k: [] for k in rows}  # CPU ms per control (env) step, all threads
     for _ in range(args.repeats):
         for name, (fn, sub, _) in rows.items():
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             fn()
             rates[name].append(n * (sub or 1) / (time.perf_counter() - t))
+            cpu_ms[name].append(1e3 * (time.process_time() - c) / n)
     print(
         f"task {args.task} (scene {task_cls.scene}); physics rows: robot {args.robot}, "
         f"{1 / m.opt.timestep:.0f} Hz physics, {1 / base.control_dt:.0f} Hz control; "
         f"median of {args.repeats} interleaved rounds of {n} control steps; load avg {os.getloadavg()[0]:.1f}"
     )
-    print(f"{'what':58s} {'steps/s':>10s} {'x real time':>12s}")
+    print(f"{'what':58s} {'steps/s':>10s} {'x real time':>12s} {'CPU ms / control step':>22s}")
     for name, (_, sub, cdt) in rows.items():
         r = statistics.median(rates[name])
         rtf = r * (m.opt.timestep if sub else cdt)
-        print(f"{name:58s} {r:10.0f} {rtf:12.1f}   ({'physics' if sub else 'env'} steps)")
+        cpu = statistics.median(cpu_ms[name])
+        print(f"{name:58s} {r:10.0f} {rtf:12.1f} {cpu:22.2f}   ({'physics' if sub else 'env'} steps/s)")
     for e in envs:
         e.close()
     for s in (base, *sims):

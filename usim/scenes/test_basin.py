@@ -43,7 +43,7 @@ class TestBasin(Scene):
         wb.add_geom(
             name="floor",
             type=G.mjGEOM_PLANE,
-            size=[15, 15, 0.1],
+            size=[15, 15, 1.0],  # 3rd: grid spacing MuJoCo draws the plane with (0.1 m: 90 000 quads)
             pos=[0, 0, self.floor_z],
             material="basin_floor",
             friction=[1.0, 0.005, 0.0001],
