@@ -218,8 +218,8 @@ class Terrain:
 
 
 # Heightfield triangles are what the cameras pay most for once the props are merged: two 128² cameras spent
-# ~3.5 ms CPU on a 48 x 48 field and ~1.4 ms on a 32 x 32 one (ancient wreck and lake worlds, llvmpipe), so
-# the cameras see a 32 x 32 resampling of the terrain while physics keeps the full grid (hidden, group 3).
+# 3.4-3.8 ms CPU on a 48 x 48 field and 1.0-1.8 ms on a 32 x 32 one (ancient wreck and lake worlds, llvmpipe),
+# so the cameras see a 32 x 32 resampling of the terrain while physics keeps the full grid (hidden, group 3).
 VISUAL_TERRAIN_GRID = 32
 HIDDEN_GROUP = 3  # not drawn by usim.render (MjvOption shows groups 0-2); still collides and blocks mj_ray
 
