@@ -1,6 +1,9 @@
 """U0 CPU figures: training samples/s for ``u0_tiny`` (with and without video decoding), peak memory,
 and the latency of one 16-step chunk (K = 4 Euler steps) from a single observation.
 
+On a shared machine wall-clock figures depend on the load (printed); CPU time per chunk / per sample
+(process time) is the load-independent cost, and equals wall time on an idle core with ``--threads 1``.
+
     .venv/bin/python benchmarks/bench_u0.py [--threads 2] [--steps 20] [--image-size 128]
 
 Prints a table of medians. Target (issue 5): <= 50 ms per chunk for u0_tiny on the CPU.
@@ -64,12 +67,14 @@ def main() -> None:
         for _ in range(2):
             step(fixed)  # warm-up
         # compute only (one fixed batch)
-        times = []
+        times, cpu_times = [], []
         for _ in range(args.steps):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             step(fixed)
             times.append(time.perf_counter() - t)
+            cpu_times.append(time.process_time() - c)
         compute_sps = args.batch_size / statistics.median(times)
+        compute_cpu_sps = args.batch_size / statistics.median(cpu_times)
         # with pyav video decoding in the main process (num_workers=0)
         times = []
         for i in range(args.steps):
@@ -90,22 +95,32 @@ def main() -> None:
         obs = synthetic_observation(0, 5, image_size=args.image_size)
         for _ in range(3):
             policy.predict_action_chunk(obs)
-        lat = []
+        lat, cpu = [], []
         for i in range(args.latency_runs):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             policy.predict_action_chunk(obs, seed=i)
             lat.append((time.perf_counter() - t) * 1000)
+            cpu.append((time.process_time() - c) * 1000)
         lat.sort()
 
     rows += [
         ("u0_tiny parameters", f"{n_params / 1e6:.2f} M"),
         ("torch threads", str(args.threads)),
         (f"train samples/s, compute only (batch {args.batch_size})", f"{compute_sps:.1f}"),
+        (f"train samples per CPU-second, compute only (batch {args.batch_size})", f"{compute_cpu_sps:.1f}"),
         (f"train samples/s, with pyav decoding ({args.image_size}px, 0 workers)", f"{full_sps:.1f}"),
         ("peak RSS after training (MB)", f"{train_rss:.0f}"),
         ("chunk latency median (ms, H=16, K=4, 1 obs)", f"{statistics.median(lat):.1f}"),
         ("chunk latency p90 (ms)", f"{lat[int(0.9 * (len(lat) - 1))]:.1f}"),
-        ("target <= 50 ms per chunk", "met" if statistics.median(lat) <= 50 else "NOT met"),
+        (
+            "chunk CPU time median (ms; = latency on an idle core with 1 thread)",
+            f"{statistics.median(cpu):.1f}",
+        ),
+        (
+            "target <= 50 ms per chunk (wall | CPU time)",
+            f"{'met' if statistics.median(lat) <= 50 else 'not met'} | "
+            f"{'met' if statistics.median(cpu) <= 50 else 'not met'}",
+        ),
         ("load average (1 min) during the run", f"{os.getloadavg()[0]:.1f}"),
     ]
     width = max(len(r[0]) for r in rows)

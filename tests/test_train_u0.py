@@ -137,3 +137,32 @@ def test_cap_error_falls_and_no_cap_has_no_cap_loss(dataset, tmp_path):
     assert np.mean(cap[-5:]) < 0.7 * np.mean(cap[:5]), cap
     run = _run(dataset, tmp_path / "nocap", "train.steps=2", "eval.enabled=false", recipe="u0_tiny_no_cap")
     assert all("cap_loss" not in m for m in _metrics(run))
+
+
+def test_ema_checkpoint_holds_ema_weights_and_resumes(dataset, tmp_path):
+    from safetensors.torch import load_file
+
+    out = tmp_path / "ema"
+    common = ["train.steps=4", "train.save_every=2", "train.ema=0.5", "eval.enabled=false", "train.lr=1e-2"]
+    _run(dataset, out, *common, "train.stop_at_step=2")
+    ckpt = out / "checkpoints" / "step_000002"
+    state = load_file(str(ckpt / "training_state.safetensors"))
+    ema = load_file(str(ckpt / "pretrained_model" / "model.safetensors"))
+    key = "action_expert.model.proj_out_2.weight"
+    assert not torch.equal(state[f"model.{key}"], ema[key])  # raw and EMA weights are both kept
+    _run(dataset, out, *common, "resume=true")
+    assert [m["step"] for m in _metrics(out)] == [1, 2, 3, 4]
+    assert load_policy(out / "pretrained_model") is not None
+
+
+def test_bf16_autocast_path_runs_on_cpu(dataset, tmp_path):
+    from accelerate.state import AcceleratorState
+
+    AcceleratorState._reset_state(reset_partial_state=True)  # accelerate's state is one per process
+    try:
+        run = _run(
+            dataset, tmp_path / "bf16", "train.steps=2", "train.mixed_precision=bf16", "eval.enabled=false"
+        )
+    finally:
+        AcceleratorState._reset_state(reset_partial_state=True)
+    assert all(np.isfinite(m["loss"]) for m in _metrics(run))
