@@ -195,3 +195,16 @@ def test_every_registered_task_runs_in_the_env(task_id):
     assert info["failure"] is None and info["category"] in ("grasping", "navigation", "transport", "tracking")
     assert np.all(np.isfinite(info["target_pose"]))
     e.close()
+
+
+def test_reset_on_a_reused_env_equals_a_fresh_env():
+    """No sensor state (IMU acceleration, filters) leaks from one episode into the next one's first frame."""
+    env = usim.make("PickBlue-Factory", image_size=32)
+    env.reset(seed=3)
+    for _ in range(20):
+        env.step(env.action_space.sample())
+    reused, _ = env.reset(seed=3)
+    fresh, _ = usim.make("PickBlue-Factory", image_size=32).reset(seed=3)
+    np.testing.assert_array_equal(reused["observation.state"], fresh["observation.state"])
+    # at rest the accelerometer reads gravity (+z up), not free fall
+    assert 9.0 < fresh["observation.state"][26] < 10.6

@@ -226,6 +226,9 @@ class Simulator:
         self.current.reset(np.random.default_rng(current_ss))
         if self.task is not None:
             self.task.reset(self, np.random.default_rng(task_ss))
+        # The first reading must see this episode's forces (buoyancy, added mass for this pose), not the
+        # empty wrench mj_resetData leaves or the armature of the previous episode's last pose.
+        self.hydro.apply(d, self.current.velocity().tolist())
         mujoco.mj_forward(m, d)
         self.sensors.reset(d, np.random.default_rng(sensor_ss))
         self._render_rng = np.random.default_rng(render_ss)
