@@ -1,4 +1,8 @@
-"""Manipulation experts: approach → align → descend → grasp → lift → relocate (and transport: → release).
+"""Manipulation experts: (search →) approach → align → descend → grasp → lift → relocate (transport: → release).
+
+The episode starts away from the work area: if the object's place is not in the ego camera's field of view
+the expert first turns left in place until it is (a search a camera policy can imitate: turn until the work
+area shows); the approach keeps its altitude until 2 m from the object, then comes down to the hover point.
 
 The vehicle does the gross motion and holds station; the arm's inverse kinematics (on the simulator's own
 kinematic model) puts the point between the jaws on the object's grasp point and the wrist roll turns the
@@ -27,6 +31,8 @@ DESCEND_MAX_OFFSET_M = 0.025  # horizontal jaw offset above which the descent pa
 ARM_TRIM = np.array([0.35, 0.5, 0.5])  # rad the IK may move each joint away from the ready pose
 BACKOFF_UP_M, BACKOFF_BACK_M = 0.35, 0.4  # after a failed grasp
 FLOOR_CLEARANCE = 0.008  # m kept between the jaw tips and the surface the object rests on
+SEARCH_YAW_RATE = 0.45  # rad/s, turning left in place while the work area is not in view
+DESCEND_WITHIN_M = 2.0  # horizontal distance to the object below which the approach leaves its altitude
 
 
 @dataclass(frozen=True)
@@ -64,15 +70,16 @@ class GraspExpert(Expert):
     hover_m = 0.35  # grasp site above the grasp point while aligning
     descend_speed = 0.12
     lift_m = 0.8
-    cruise = 0.7
+    cruise = 0.5  # m/s: the arm hangs deployed (forearm down) on the way in, near the work area
     release_at_goal = False  # transport: open the jaws at the drop point
 
     def on_reset(self, obs, info):
         self.view = TaskView(self.task, self.sim)
         self.ik = MujocoArmIK(self.sim.model, ARM_IK_JOINTS, GRASP_SITE)
         self.obj = self._object_name()
-        self.phase = "approach"
+        self.phase = "approach" if self.view.in_view(self._plan().point) else "search"
         self.phase_s = 0.0
+        self.search_hold = self.sim.robot_pose()[0].copy()
         self.heading = None
         self.q_arm = READY_Q.copy()
         self.roll = 0.0
@@ -133,7 +140,11 @@ class GraspExpert(Expert):
         pos, R, v, _ = self._state
         plan = self._plan()
         yaw = yaw_of(R)
-        if self.phase in ("approach", "align"):
+        if self.phase == "search":
+            self.q_arm, self.jaws_open = READY_Q.copy(), True
+            if self.view.in_view(plan.point) or self.phase_s > 2 * np.pi / SEARCH_YAW_RATE + 2:
+                self._goto("approach")
+        elif self.phase in ("approach", "align"):
             d = plan.point - pos
             if self.heading is None or (self.phase == "approach" and np.linalg.norm(d[:2]) > 1.2):
                 self.heading = float(np.arctan2(d[1], d[0]))
@@ -244,12 +255,18 @@ class GraspExpert(Expert):
         plan_point = self._plan().point
         ph = self.phase
         heading = self.heading if self.heading is not None else yaw_of(R)
+        if ph == "search":
+            v, _ = self.goto_setpoints(self.search_hold, None, NO_SHIFT, face_goal_beyond=np.inf)
+            a[5:] = self.thrusters(v, SEARCH_YAW_RATE)
+            return a
         if ph in ("approach", "align", "descend", "close"):
             off = self.hover_m if ph in ("approach", "align") else self.depth_offset
             goal = self._vehicle_goal_for_site(plan_point + [0, 0, off], heading)
             if ph == "close" and self.close_hold is not None:
                 goal = self.close_hold
             if ph == "approach":
+                if np.linalg.norm((plan_point - pos)[:2]) > DESCEND_WITHIN_M:
+                    goal = np.array([goal[0], goal[1], max(goal[2], pos[2])])  # over what lies around
                 v, r = self.goto_setpoints(goal, heading, shift, cruise=self.cruise, face_goal_beyond=1.2)
             else:
                 ff = None

@@ -240,6 +240,7 @@ class UsimTask(Task):
         self._shortest = 0.0
         self._distances: list[float] = []
         self.start_visible = True
+        self.start_in_view = True  # the target in the start camera's view before any search turn
         self.start_pos = np.zeros(3)
         self.start_yaw = 0.0
 
@@ -252,6 +253,7 @@ class UsimTask(Task):
         self._path = 0.0
         self._distances = []
         self.start_visible = True
+        self.start_in_view = True
         mujoco.mj_forward(sim.model, sim.data)  # the scene moved static bodies: refresh their poses
         self.reset_episode(sim, rng)
         mujoco.mj_forward(sim.model, sim.data)
@@ -298,6 +300,7 @@ class UsimTask(Task):
             "distance_to_target": self.distance_to_target(sim),
             "mean_distance_to_target": float(np.mean(self._distances)) if self._distances else float("nan"),
             "start_visible": float(self.start_visible),
+            "start_in_view": float(self.start_in_view),
         }
 
     @property
@@ -337,6 +340,25 @@ class UsimTask(Task):
         self.start_visible = False
         sim.set_robot_pose(*fallback)
         self.start_pos, self.start_yaw = np.asarray(fallback[0], float), float(fallback[1])
+
+    def turn_away(self, sim: Simulator, rng: np.random.Generator, p: float, point) -> None:
+        """With probability ``p``, turn the placed robot in place (0.9–π rad either way) so that ``point``
+        is out of the start camera's field of view: the episode opens with a search — turn until the
+        landmark comes into view, what the expert does and a camera policy can imitate. The start stays
+        one that sees ``point`` once facing it (``start_visible``); ``start_in_view`` says whether it is in
+        view at the very start. A turned pose in collision is not used. Draws from ``rng`` either way."""
+        turn, offset = rng.random() < p, rng.uniform(0.9, np.pi) * rng.choice([-1.0, 1.0])
+        if not turn or not self.start_visible:
+            return
+        yaw = self.start_yaw + float(offset)
+        sim.set_robot_pose(self.start_pos, yaw)
+        mujoco.mj_forward(sim.model, sim.data)
+        if robot_in_collision(sim) or sim.in_view(np.asarray(point, float), self.start_camera, occlusion=False):
+            sim.set_robot_pose(self.start_pos, self.start_yaw)
+            mujoco.mj_forward(sim.model, sim.data)
+            return
+        self.start_yaw = yaw
+        self.start_in_view = False
 
 
 def _body_reach(model: mujoco.MjModel, body: int, root: int) -> float:

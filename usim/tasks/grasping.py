@@ -2,8 +2,12 @@
 
 Every grasping world holds all six objects: the target and one to three distractors lie on the work
 surface (a factory table or the flat centre of the seabed), the rest wait in a locker below the floor, so
-the instruction — not the scene — says which object to take. The vehicle starts 0.8–1.8 m from the target,
-0.9–1.5 m above the surface, facing it (the target is in the ego camera's view, checked by ray casting).
+the instruction — not the scene — says which object to take. The vehicle starts away from the work area —
+3–7 m (factory) or 3–8 m (seabed) from the target (factory: within 90 % of the visibility, so the table is clearly
+visible), 1.0–2.0 m above the surface — facing it, with the line of sight to the target clear (ray cast):
+at that range a 2.6 cm object is sub-pixel at 128², so what leads the approach is the work area (the table,
+the seabed patch and what lies around it). In ``search_share`` of the episodes the vehicle starts turned
+away (the target out of the ego view): the expert turns in place until it comes into view.
 
 Success (the paper's rule): the jaws grip the target (both pads in contact) while it is relocated — lifted
 5 cm above where it lay or carried 15 cm away — continuously for 3 s. The CAP target is the object's pose.
@@ -83,8 +87,10 @@ class GraspTask(UsimTask):
     success_radius_m = 0.0  # a grip, not a radius
     object_name: ClassVar[str] = ""
     max_distractors: ClassVar[int] = 3
-    start_distance: ClassVar[tuple[float, float]] = (0.8, 1.8)
-    start_height: ClassVar[tuple[float, float]] = (0.9, 1.5)
+    start_distance: ClassVar[tuple[float, float]] = (3.0, 7.0)  # horizontal, start → object
+    start_height: ClassVar[tuple[float, float]] = (1.0, 2.0)
+    start_visibility_share: ClassVar[float] = 0.9  # of the water's visibility: the work area stays clear
+    search_share: ClassVar[float] = 0.5  # episodes that start turned away from the work area
 
     def __init__(self) -> None:
         super().__init__()
@@ -139,11 +145,12 @@ class GraspTask(UsimTask):
     def start_sampler(self, sim: Simulator, anchor: np.ndarray):
         """(rng) -> (pos, yaw): a start near ``anchor`` in the scene bounds, facing it."""
         (x0, x1), (y0, y1) = sim.scene.bounds
-        d_max = max(self.start_distance[0] + 0.3, min(self.start_distance[1], 0.8 * self.visibility_m(sim)))
+        lo, hi = self.start_distance
+        d_max = max(lo + 0.5, min(hi, self.start_visibility_share * self.visibility_m(sim)))
 
         def sample(rng):
             for _ in range(50):
-                d = rng.uniform(self.start_distance[0], d_max)
+                d = rng.uniform(lo, d_max)
                 b = rng.uniform(-np.pi, np.pi)
                 pos = anchor + np.array([d * np.cos(b), d * np.sin(b), rng.uniform(*self.start_height)])
                 if x0 <= pos[0] <= x1 and y0 <= pos[1] <= y1:
@@ -154,6 +161,11 @@ class GraspTask(UsimTask):
         return sample
 
     def reset_episode(self, sim: Simulator, rng: np.random.Generator) -> None:
+        self.place_start(sim, rng)
+        self.turn_away(sim, rng, self.search_share, self.rest_pos)
+
+    def place_start(self, sim: Simulator, rng: np.random.Generator) -> None:
+        """Objects, then the robot facing the target with a clear line of sight to it."""
         self.timer = HoldTimer(HOLD_S)
         self.rest_pos = self.place_objects(sim, rng)
         self.place_robot(
@@ -202,6 +214,8 @@ def out_of_area(sim: Simulator, margin: float = 6.0) -> str | None:
 
 
 _SCENE_SUFFIX = {"Factory": "factory", "Shallow": "seabed"}
+# Factory: capped further by the coastal water's visibility (6–8 m); the seabed's clear water allows 8 m.
+_START_DISTANCE = {"factory": (3.0, 7.0), "seabed": (3.0, 8.0)}
 _OBJECT_ID = {
     "blue": "Blue",
     "blueX": "BlueX",
@@ -223,6 +237,7 @@ def _define(obj: str, suffix: str) -> type[GraspTask]:
             "__module__": __name__,
             "scene": scene,
             "object_name": obj,
+            "start_distance": _START_DISTANCE[scene],
             "instructions": grasp_instructions(obj, scene),
         },
     )

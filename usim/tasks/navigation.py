@@ -95,11 +95,23 @@ class WaypointTask(UsimTask):
         )
         return out
 
-    def start_range(self, sim: Simulator, lo: float, hi: float, margin: float = 0.0) -> tuple[float, float]:
+    def start_range(
+        self, sim: Simulator, lo: float, hi: float, margin: float = 0.0, contrast: float | None = None
+    ) -> tuple[float, float]:
         """Start distance range [lo, hi], its top shrunk so the landmark (``margin`` m beyond the goal) stays
-        within 90 % of the episode's visibility (5 % contrast); never below ``lo`` (the minimum start
-        distance wins over visibility: a start inside or next to the success radius is no episode)."""
-        return lo, max(lo, min(hi, 0.9 * self.visibility_m(sim) - margin))
+        within 90 % of the episode's visibility (at ``contrast``, default 5 %); never below ``lo`` (the
+        minimum start distance wins over visibility: a start inside or next to the success radius is no
+        episode)."""
+        vis = self.visibility_m(sim) if contrast is None else self.landmark_visibility_m(sim, contrast)
+        return lo, max(lo, min(hi, 0.9 * vis - margin))
+
+    def landmark_visibility_m(self, sim: Simulator, contrast: float) -> float:
+        """Visibility at another contrast threshold: a large landmark (the tower: metres across, tens of
+        pixels at 10 m) is still seen at a lower contrast than the small targets the 5 % default is for."""
+        water = getattr(sim, "water", None)
+        if water is None or not hasattr(water, "visibility_m"):
+            return float("inf")
+        return float(water.visibility_m(contrast))
 
     @property
     def min_first_leg_m(self) -> float:
@@ -114,7 +126,9 @@ class GotoChargeStation(WaypointTask):
     scene = "charging_station"
     max_duration_s = 180.0
     success_radius_m = 1.0
-    min_start_m: ClassVar[float] = 6.0  # 6x the success radius
+    min_start_m: ClassVar[float] = 10.0  # 10x the success radius
+    max_start_m: ClassVar[float] = 20.0
+    search_share: ClassVar[float] = 0.5  # episodes that start turned away from the dock (a search first)
     instructions = (
         "Go to the charging station.",
         "Navigate to the solar charging station and hover over the charging pad.",
@@ -128,7 +142,7 @@ class GotoChargeStation(WaypointTask):
         goal = scene.dock_point(sim.model, sim.data)
         self.goal_yaw = _body_yaw(sim, "dock")
         self.set_waypoints(goal[None, :])
-        lo, hi = self.start_range(sim, self.min_start_m, 14.0)
+        lo, hi = self.start_range(sim, self.min_start_m, self.max_start_m)
         pad = sim.body_pose("dock")[0] + np.array([0.0, 0.0, 0.6])
         (x0, x1), (y0, y1) = scene.bounds
 
@@ -142,6 +156,7 @@ class GotoChargeStation(WaypointTask):
             return pos, heading_to(pos, pad) + rng.uniform(-0.35, 0.35)
 
         self.place_robot(sim, rng, sample, lambda _p: pad, ignore_body="dock")
+        self.turn_away(sim, rng, self.search_share, pad)
         self._look = pad
 
 
@@ -151,7 +166,12 @@ class GotoWaterTower(WaypointTask):
     max_duration_s = 180.0
     success_radius_m = 1.5
     standoff_m: ClassVar[float] = 1.5  # goal distance from the tower wall
-    min_start_m: ClassVar[float] = 4.5  # 3x the success radius: never a start next to the goal
+    min_start_m: ClassVar[float] = 6.0  # 4x the success radius: never a start next to the goal
+    max_start_m: ClassVar[float] = 14.0
+    # The tower is metres across (tens of pixels at 10 m): its limit is contrast alone, so the water's
+    # usual 2 % threshold applies (1.31x the 5 % visibility that small targets are held to).
+    landmark_contrast: ClassVar[float] = 0.02
+    search_share: ClassVar[float] = 0.5  # episodes that start turned away from the tower (a search first)
     instructions = (
         "Go to the water tower.",
         "Navigate to the water tower in the lake.",
@@ -165,13 +185,20 @@ class GotoWaterTower(WaypointTask):
         axis = scene.tower_axis(sim.model, sim.data)
         ring = scene.tower_radius + self.standoff_m
         # Keep the tower wall (standoff beyond the goal) within visibility.
-        lo, hi = self.start_range(sim, self.min_start_m, 10.0, margin=self.standoff_m)
+        lo, hi = self.start_range(
+            sim, self.min_start_m, self.max_start_m, margin=self.standoff_m, contrast=self.landmark_contrast
+        )
         z_lo, z_hi = scene.floor_z + 1.5, scene.surface_z - 1.5
 
+        (x0, x1), (y0, y1) = scene.bounds
+
         def sample(rng):
-            d, b = rng.uniform(lo, hi), rng.uniform(-np.pi, np.pi)
-            r = ring + d
-            pos = np.array([axis[0] + r * np.cos(b), axis[1] + r * np.sin(b), rng.uniform(z_lo, z_hi)])
+            for _ in range(50):  # inside the modelled lake
+                d, b = rng.uniform(lo, hi), rng.uniform(-np.pi, np.pi)
+                r = ring + d
+                pos = np.array([axis[0] + r * np.cos(b), axis[1] + r * np.sin(b), rng.uniform(z_lo, z_hi)])
+                if x0 <= pos[0] <= x1 and y0 <= pos[1] <= y1:
+                    break
             return pos, heading_to(pos, axis) + rng.uniform(-0.35, 0.35)
 
         def wall(pos):
@@ -181,6 +208,7 @@ class GotoWaterTower(WaypointTask):
             )
 
         self.place_robot(sim, rng, sample, wall, ignore_body="water_tower")
+        self.turn_away(sim, rng, self.search_share, wall(self.start_pos))
         u = (self.start_pos - axis)[:2] / np.linalg.norm((self.start_pos - axis)[:2])
         goal = np.array([axis[0] + u[0] * ring, axis[1] + u[1] * ring, rng.uniform(z_lo, z_hi)])
         self.goal_yaw = heading_to(goal, axis)
@@ -199,6 +227,7 @@ class InspectPipe(WaypointTask):
     n_waypoints: ClassVar[int] = 6
     inspect_height: ClassVar[float] = 1.5
     pipe_body: ClassVar[str] = ""
+    approach_extra_m: ClassVar[float] = 6.0  # the start: up to this far beyond the minimum first leg
     instructions = (
         "Inspect the pipe.",
         "Follow the pipeline and inspect it from above.",
@@ -217,7 +246,7 @@ class InspectPipe(WaypointTask):
         self.set_waypoints(route[:n])  # radii known before the section is drawn
         # Back from the first waypoint: beyond its radius + 1 m, the pipe under it within 90 % visibility.
         lo = self.min_first_leg_m
-        hi = max(lo, min(lo + 2.0, 0.9 * self.visibility_m(sim) - self.inspect_height))
+        hi = max(lo, min(lo + self.approach_extra_m, 0.9 * self.visibility_m(sim) - self.inspect_height))
         for _ in range(20):
             i0 = int(rng.integers(0, len(route) - n + 1))
             section = route[i0 : i0 + n]
@@ -301,6 +330,7 @@ class ScanShip(WaypointTask):
 
     standoff_m: ClassVar[float] = 3.0
     wreck_body: ClassVar[str] = ""
+    approach_extra_m: ClassVar[float] = 6.0  # the start: up to this far beyond the minimum first leg
     instructions = (
         "Scan the ship.",
         "Circle around the shipwreck to survey its hull.",
@@ -325,13 +355,18 @@ class ScanShip(WaypointTask):
         look = np.array([hull.center[0], hull.center[1], hull.center[2] + 0.5 * hull.height])
         lo = self.min_first_leg_m  # outside the first waypoint's radius + 1 m
 
+        (x0, x1), (y0, y1) = scene.bounds
+
         def sample(rng):
-            pos = (
-                first
-                + out * rng.uniform(lo, lo + 2.0)
-                + np.array([-out[1], out[0], 0.0]) * rng.uniform(-1.5, 1.5)
-            )
-            pos[2] += rng.uniform(-0.5, 0.8)
+            for _ in range(30):  # inside the modelled area
+                pos = (
+                    first
+                    + out * rng.uniform(lo, lo + self.approach_extra_m)
+                    + np.array([-out[1], out[0], 0.0]) * rng.uniform(-1.5, 1.5)
+                )
+                pos[2] += rng.uniform(-0.5, 0.8)
+                if x0 <= pos[0] <= x1 and y0 <= pos[1] <= y1:
+                    break
             return pos, heading_to(pos, look) + rng.uniform(-0.3, 0.3)
 
         self.place_robot(sim, rng, sample, lambda _p: look, ignore_body=self.wreck_body)

@@ -1,7 +1,8 @@
 """TransferRed-Shallow: pick up the red cylinder on the seabed and bring it to the yellow basket.
 
-The basket (a static open box) sits 2.5–5 m beyond the object as seen from the start, so the ego camera
-sees both at the start (ray-cast check); one to three distractor objects lie near the red one.
+The vehicle starts as in grasping (3–7 m from the object, sometimes turned away: a search turn first). The
+basket (a static open box) sits 4–7 m beyond the object as seen from the start, so the ego camera sees both
+once facing the object (ray-cast check); one to three distractor objects lie near the red one.
 Stage success (SSR): the object gripped and lifted (the grasping rule's "holding" state) at least once.
 Success: the object within ``success_radius_m`` of the basket's centre point. CAP target: the object
 while it is not held, the basket point while it is.
@@ -49,7 +50,7 @@ class TransferRedShallow(GraspTask):
     object_name = "red"
     max_duration_s = 360.0
     success_radius_m = 0.5
-    basket_distance: ClassVar[tuple[float, float]] = (2.5, 5.0)
+    basket_distance: ClassVar[tuple[float, float]] = (4.0, 7.0)
     instructions = (
         "Transfer the red cylinder to the yellow basket.",
         "Pick up the red cylinder and put it in the yellow basket.",
@@ -68,7 +69,11 @@ class TransferRedShallow(GraspTask):
         add_basket(spec)
 
     def reset_episode(self, sim: Simulator, rng: np.random.Generator) -> None:
-        super().reset_episode(sim, rng)  # objects and the robot, facing the red cylinder
+        self.place_start(sim, rng)  # objects and the robot, facing the red cylinder
+        self.place_basket(sim, rng)
+        self.turn_away(sim, rng, self.search_share, self.rest_pos)
+
+    def place_basket(self, sim: Simulator, rng: np.random.Generator) -> None:
         scene = sim.scene
         (x0, x1), (y0, y1) = scene.bounds
         objects = [sim.body_pose(f"obj_{n}")[0] for n in self.distractors]
