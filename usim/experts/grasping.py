@@ -1,4 +1,4 @@
-"""Manipulation experts: (search →) approach → align → descend → grasp → lift → relocate (transport: → release).
+"""Manipulation experts: (search →) approach → align → descend → grasp → lift → relocate (→ release).
 
 The episode starts away from the work area: if the object's place is not in the ego camera's field of view
 the expert first turns left in place until it is (a search a camera policy can imitate: turn until the work

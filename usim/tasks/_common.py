@@ -351,11 +351,10 @@ class UsimTask(Task):
         if not turn or not self.start_visible:
             return
         yaw = self.start_yaw + float(offset)
-        sim.set_robot_pose(self.start_pos, yaw)
-        mujoco.mj_forward(sim.model, sim.data)
-        if robot_in_collision(sim) or sim.in_view(np.asarray(point, float), self.start_camera, occlusion=False):
+        sim.set_robot_pose(self.start_pos, yaw)  # (recomputes kinematics and contacts)
+        seen = sim.in_view(np.asarray(point, float), self.start_camera, occlusion=False)
+        if robot_in_collision(sim) or seen:
             sim.set_robot_pose(self.start_pos, self.start_yaw)
-            mujoco.mj_forward(sim.model, sim.data)
             return
         self.start_yaw = yaw
         self.start_in_view = False

@@ -3,10 +3,10 @@
 Every grasping world holds all six objects: the target and one to three distractors lie on the work
 surface (a factory table or the flat centre of the seabed), the rest wait in a locker below the floor, so
 the instruction — not the scene — says which object to take. The vehicle starts away from the work area —
-3–7 m (factory) or 3–8 m (seabed) from the target (factory: within 90 % of the visibility, so the table is clearly
-visible), 1.0–2.0 m above the surface — facing it, with the line of sight to the target clear (ray cast):
-at that range a 2.6 cm object is sub-pixel at 128², so what leads the approach is the work area (the table,
-the seabed patch and what lies around it). In ``search_share`` of the episodes the vehicle starts turned
+3–7 m (factory) or 3–8 m (seabed) from the target (factory: within 90 % of the visibility, so the table
+is clearly visible), 1.0–2.0 m above the surface — facing it, with the line of sight to the target clear
+(ray cast): at that range a 2.6 cm object is sub-pixel at 128², so what leads the approach is the work
+area (the table, the seabed patch and what lies around it). In ``search_share`` of the episodes the vehicle starts turned
 away (the target out of the ego view): the expert turns in place until it comes into view.
 
 Success (the paper's rule): the jaws grip the target (both pads in contact) while it is relocated — lifted
