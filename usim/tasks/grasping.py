@@ -6,8 +6,9 @@ the instruction — not the scene — says which object to take. The vehicle sta
 3–7 m (factory) or 3–8 m (seabed) from the target (factory: within 90 % of the visibility, so the table
 is clearly visible), 1.0–2.0 m above the surface — facing it, with the line of sight to the target clear
 (ray cast): at that range a 2.6 cm object is sub-pixel at 128², so what leads the approach is the work
-area (the table, the seabed patch and what lies around it). In ``search_share`` of the episodes the vehicle starts turned
-away (the target out of the ego view): the expert turns in place until it comes into view.
+area (the table, the seabed patch and what lies around it). In ``search_share`` of the episodes the
+vehicle starts turned away (the target out of the ego view): the expert turns in place until it comes
+into view.
 
 Success (the paper's rule): the jaws grip the target (both pads in contact) while it is relocated — lifted
 5 cm above where it lay or carried 15 cm away — continuously for 3 s. The CAP target is the object's pose.
