@@ -88,3 +88,35 @@ def test_unknown_expert_name_lists_valid_ones():
 
     with pytest.raises(KeyError, match="valid"):
         expert_class_for(Fake())
+
+
+@pytest.mark.parametrize("task_id", ["PickBlue-Factory", "GotoChargeStation"])
+def test_search_turns_left_until_the_target_is_in_view(task_id):
+    """A start turned away from the work area / landmark: the expert turns left in place (no hidden
+    knowledge of which way is shorter) and leaves the search once the target is in the forward camera."""
+    env = usim.make(task_id, cameras=False, render_mode=None)
+    try:
+        sim, task = env.unwrapped.sim, env.unwrapped.task
+        for index in range(20):
+            seed = collection_seed(task_id, index)
+            obs, info = env.reset(seed=seed)
+            if not task.metrics(sim)["start_in_view"]:
+                break
+        else:
+            pytest.fail("no start turned away in 20 seeds")
+        expert = make_expert(env, noise=False, seed=seed)
+        expert.reset(obs, info)
+        assert expert.phase == "search"
+        start = sim.robot_pose()[0]
+        point = task.rest_pos if task.category == "grasping" else task.look_at(sim)
+        for _ in range(200):
+            label, _ = expert.act(obs, info)
+            if expert.phase != "search":
+                break
+            obs, *_, info = env.step(label)
+            assert sim.robot_velocity()[1][2] > -0.05, "the search turns left"
+        assert expert.phase != "search"
+        assert any(sim.in_view(point, c, occlusion=False) for c in expert.view.forward_cameras())
+        assert np.linalg.norm((sim.robot_pose()[0] - start)[:2]) < 0.3, "the search turns in place"
+    finally:
+        env.close()

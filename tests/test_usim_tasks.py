@@ -575,3 +575,31 @@ def test_touch_reach_bounds_every_arm_pose():
     assert touch_reach(model, task.object_body) > bound
     with pytest.raises(KeyError):
         touch_reach(model, "no_such_body")
+
+
+# ------------------------------------------------------------------------------------------------ far starts
+GRASP_AND_GOTO = ["PickBlue-Factory", "PickPipe1-Shallow", "TransferRed-Shallow", "GotoChargeStation"]
+
+
+@pytest.mark.parametrize("task_id", GRASP_AND_GOTO)
+def test_far_starts_see_the_work_area_and_some_start_turned_away(task_id):
+    """Starts away from the work area (grasp: >= 3 m from the object; goto: >= min_start_m from the goal);
+    every one sees the target once facing it, and some begin turned away (a search first), with the target
+    then out of the start camera's field of view."""
+    sim, task = world(task_id)
+    turned = 0
+    for seed in range(12):
+        sim.reset(seed)
+        pos, R = sim.robot_pose()
+        goal = task.rest_pos if task.category in ("grasping", "transport") else task.waypoints(sim)[0]
+        d = float(np.linalg.norm((goal - pos)[:2]))
+        lo = task.start_distance[0] if hasattr(task, "start_distance") else task.min_start_m - 2.0
+        assert d >= lo - 1e-6, f"seed {seed}: start {d:.2f} m from the target"
+        assert task.start_visible
+        m = task.metrics(sim)
+        if not m["start_in_view"]:
+            turned += 1
+            point = task.rest_pos if task.category != "navigation" else task.look_at(sim)
+            assert not sim.in_view(point, task.start_camera, occlusion=False)
+            assert abs(np.angle(np.exp(1j * (np.arctan2(R[1, 0], R[0, 0]) - task.start_yaw)))) < 1e-6
+    assert 1 <= turned <= 11, f"{turned}/12 starts turned away"

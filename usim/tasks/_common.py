@@ -350,7 +350,7 @@ class UsimTask(Task):
         turn, offset = rng.random() < p, rng.uniform(0.9, np.pi) * rng.choice([-1.0, 1.0])
         if not turn or not self.start_visible:
             return
-        yaw = self.start_yaw + float(offset)
+        yaw = float(np.angle(np.exp(1j * (self.start_yaw + offset))))  # wrapped to (-pi, pi]
         sim.set_robot_pose(self.start_pos, yaw)  # (recomputes kinematics and contacts)
         seen = sim.in_view(np.asarray(point, float), self.start_camera, occlusion=False)
         if robot_in_collision(sim) or seen:
