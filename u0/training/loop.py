@@ -225,7 +225,11 @@ def train(cfg: DictConfig) -> Path:
                         if main:
                             (run_dir / "FAILED.json").write_text(
                                 json.dumps(
-                                    {"step": step + 1, "loss": float(loss), "last_checkpoint": str(where)}
+                                    {
+                                        "step": step + 1,
+                                        "loss": float(loss.detach()),
+                                        "last_checkpoint": str(where),
+                                    }
                                 )
                             )
                         raise NonFiniteLossError(
