@@ -90,7 +90,7 @@ def test_unknown_expert_name_lists_valid_ones():
         expert_class_for(Fake())
 
 
-@pytest.mark.parametrize("task_id", ["PickBlue-Factory", "GotoChargeStation"])
+@pytest.mark.parametrize("task_id", ["PickBlue-Factory", "GotoChargeStation", "InspectPipe-Sea"])
 def test_search_turns_left_until_the_target_is_in_view(task_id):
     """A start turned away from the work area / landmark: the expert turns left in place (no hidden
     knowledge of which way is shorter) and leaves the search once the target is in the forward camera."""
@@ -106,16 +106,19 @@ def test_search_turns_left_until_the_target_is_in_view(task_id):
             pytest.fail("no start turned away in 20 seeds")
         expert = make_expert(env, noise=False, seed=seed)
         expert.reset(obs, info)
-        assert expert.phase == "search"
+        searching = (
+            (lambda: expert.phase == "search") if hasattr(expert, "phase") else (lambda: expert.searching)
+        )
+        assert searching()
         start = sim.robot_pose()[0]
         point = task.rest_pos if task.category == "grasping" else task.look_at(sim)
         for _ in range(200):
             label, _ = expert.act(obs, info)
-            if expert.phase != "search":
+            if not searching():
                 break
             obs, *_, info = env.step(label)
             assert sim.robot_velocity()[1][2] > -0.05, "the search turns left"
-        assert expert.phase != "search"
+        assert not searching()
         assert any(sim.in_view(point, c, occlusion=False) for c in expert.view.forward_cameras())
         assert np.linalg.norm((sim.robot_pose()[0] - start)[:2]) < 0.3, "the search turns in place"
     finally:

@@ -475,8 +475,11 @@ def test_path_length_integrates_every_control_step():
     from usim.experts import make_expert
 
     env = usim.make("InspectPipe-Pool", cameras=False)
-    obs, info = env.reset(seed=2)
-    expert = make_expert(env, noise=False, seed=2)
+    for seed in range(2, 20):  # a start facing the pipe (no search turn first), so the vehicle moves
+        obs, info = env.reset(seed=seed)
+        if env.unwrapped.task.start_in_view:
+            break
+    expert = make_expert(env, noise=False, seed=seed)
     expert.reset(obs, info)
     points = [info["robot_pos"]]
     for _ in range(30):
@@ -578,7 +581,14 @@ def test_touch_reach_bounds_every_arm_pose():
 
 
 # ------------------------------------------------------------------------------------------------ far starts
-GRASP_AND_GOTO = ["PickBlue-Factory", "PickPipe1-Shallow", "TransferRed-Shallow", "GotoChargeStation"]
+GRASP_AND_GOTO = [
+    "PickBlue-Factory",
+    "PickPipe1-Shallow",
+    "TransferRed-Shallow",
+    "GotoChargeStation",
+    "InspectPipe-Sea",
+    "ScanShip-Modern",
+]
 
 
 @pytest.mark.parametrize("task_id", GRASP_AND_GOTO)
@@ -593,7 +603,10 @@ def test_far_starts_see_the_work_area_and_some_start_turned_away(task_id):
         pos, R = sim.robot_pose()
         goal = task.rest_pos if task.category in ("grasping", "transport") else task.waypoints(sim)[0]
         d = float(np.linalg.norm((goal - pos)[:2]))
-        lo = task.start_distance[0] if hasattr(task, "start_distance") else task.min_start_m - 2.0
+        if hasattr(task, "start_distance"):
+            lo = task.start_distance[0]
+        else:  # 3-d minimum, horizontal distance here: up to 2 m of it may be depth
+            lo = getattr(task, "min_start_m", task.min_first_leg_m) - 2.0
         assert d >= lo - 1e-6, f"seed {seed}: start {d:.2f} m from the target"
         assert task.start_visible
         m = task.metrics(sim)

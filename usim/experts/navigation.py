@@ -95,9 +95,23 @@ class PathExpert(Expert):
         self.backing_s = 0.0
         self._cmd_speed = 0.0
         self.unstick = Unstick()
+        # A start turned away from the structure: turn left in place until it is in the forward cameras.
+        self.search_s = 0.0
+        self.searching = not self._structure_in_view()
+        self.search_hold = self._state[0].copy()
+
+    def _structure_in_view(self) -> bool:
+        look = self.view.look_at()
+        return self.view.in_view(self.waypoints[0] if look is None else look)
 
     def plan(self, obs, info):
         pos, _, v, _ = self._state
+        if self.searching:
+            self.search_s += self.dt
+            if self._structure_in_view() or self.search_s > 2 * np.pi / SEARCH_YAW_RATE + 2:
+                self.searching = False
+            else:
+                return
         task_index = self.view.get("waypoint_index")  # the task's own count of reached waypoints
         if isinstance(task_index, int | np.integer):
             new, self.aim, _ = self.los.step(pos, self.waypoints, int(task_index), advance=False)
@@ -123,6 +137,12 @@ class PathExpert(Expert):
         pos, R, _, _ = self._state
         look = self.view.look_at()
         last = self.index >= len(self.waypoints) - 1
+        if self.searching:  # hold depth and place, turn left
+            if self._labelling:
+                self._cmd_speed = 0.0
+            v, _ = self.goto_setpoints(self.search_hold, None, NO_SHIFT, face_goal_beyond=np.inf)
+            a[5:] = self.thrusters(v, SEARCH_YAW_RATE)
+            return a
         if self.backing_s > 0.0:  # reverse away from the obstruction and rise, still facing the path
             d = self.aim - pos
             away = -d[:2] / max(float(np.linalg.norm(d[:2])), 1e-6)

@@ -45,6 +45,7 @@ class WaypointTask(UsimTask):
 
     category = "navigation"
     robot = "stereo"
+    search_share: ClassVar[float] = 0.5  # episodes that start turned away from the landmark (a search first)
 
     def __init__(self) -> None:
         super().__init__()
@@ -128,7 +129,6 @@ class GotoChargeStation(WaypointTask):
     success_radius_m = 1.0
     min_start_m: ClassVar[float] = 10.0  # 10x the success radius
     max_start_m: ClassVar[float] = 20.0
-    search_share: ClassVar[float] = 0.5  # episodes that start turned away from the dock (a search first)
     instructions = (
         "Go to the charging station.",
         "Navigate to the solar charging station and hover over the charging pad.",
@@ -171,7 +171,6 @@ class GotoWaterTower(WaypointTask):
     # The tower is metres across (tens of pixels at 10 m): its limit is contrast alone, so the water's
     # usual 2 % threshold applies (1.31x the 5 % visibility that small targets are held to).
     landmark_contrast: ClassVar[float] = 0.02
-    search_share: ClassVar[float] = 0.5  # episodes that start turned away from the tower (a search first)
     instructions = (
         "Go to the water tower.",
         "Navigate to the water tower in the lake.",
@@ -274,6 +273,7 @@ class InspectPipe(WaypointTask):
             return pos, heading_to(pos, first) + rng.uniform(-0.3, 0.3)
 
         self.place_robot(sim, rng, sample, lambda _p: pipe_point, ignore_body=self.pipe_body)
+        self.turn_away(sim, rng, self.search_share, pipe_point)
 
     def look_at(self, sim: Simulator) -> np.ndarray:
         """The pipe axis under the waypoint being approached."""
@@ -370,6 +370,7 @@ class ScanShip(WaypointTask):
             return pos, heading_to(pos, look) + rng.uniform(-0.3, 0.3)
 
         self.place_robot(sim, rng, sample, lambda _p: look, ignore_body=self.wreck_body)
+        self.turn_away(sim, rng, self.search_share, look)
         self._look = look
 
 
