@@ -62,8 +62,9 @@ def test_train_by_recipe_then_sim_eval_closed_loop(recipe, dataset, tmp_path):
         assert 1 <= rec["inferences"] <= 5
 
 
-# Steps to memorise the 2 x 16 training frames, the same for every baseline (fair). Calibration (in
-# memory, 2 x 24 frames, batch 16, lr 3e-4): groot_n15_tiny's chunk MSE fell 1.46 -> 0.36 in 200 steps.
+# Steps to memorise the 2 x 16 training frames at lr 1e-3, the same for every baseline. Calibration (in
+# memory, 2 x 24 frames, batch 16, lr 3e-4, 200 steps): groot_n15_tiny's chunk MSE fell 1.46 -> 0.36,
+# openvla_tiny's greedy-decoded MSE only 0.52 -> 0.47 (teacher-forced token accuracy 59 % at step 150).
 OVERFIT = {"groot_n15_tiny": 400, "pi05_tiny": 400, "openvla_tiny": 400}
 
 
@@ -80,7 +81,9 @@ def test_overfits_two_episodes(recipe, dataset, tmp_path):
         "eval.batch_size=16",
     ]
     before = train_recipe(recipe, dataset, tmp_path / "r0", ["train.steps=1", "train.lr=1e-12", *overrides])
-    after = train_recipe(recipe, dataset, tmp_path / "r1", [f"train.steps={OVERFIT[recipe]}", *overrides])
+    after = train_recipe(
+        recipe, dataset, tmp_path / "r1", [f"train.steps={OVERFIT[recipe]}", "train.lr=1e-3", *overrides]
+    )
     ape0 = json.loads((before / "ape.json").read_text())["overall"]
     ape1 = json.loads((after / "ape.json").read_text())["overall"]
     print(f"{recipe}: train-split APE {ape0:.4f} -> {ape1:.4f}")
