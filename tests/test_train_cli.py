@@ -124,3 +124,30 @@ def test_tiny_overfits_two_episodes(tmp_path):
 
     again = offline_ape(load_policy(run / "pretrained_model"), root, split="train")
     assert abs(again["overall"] - ape["overall"]) < 1e-6  # same noise seed -> same APE after reload
+
+
+def test_two_process_ddp_on_cpu(dataset, tmp_path):
+    """The same train.py under torch.distributed (gloo, 2 CPU processes): one run folder, barriers agree."""
+    out = tmp_path / "ddp"
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node",
+        "2",
+        "train.py",
+        "recipe=u0_tiny",
+        f"data.root={dataset}",
+        f"output_dir={out}",
+        "data.num_workers=0",
+        "train.steps=4",
+        "train.batch_size=8",
+        "train.save_every=2",
+        "logger=none",
+        "train.progress=false",
+        "eval.max_frames=8",
+    ]
+    proc = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert (out / "checkpoints" / "last").read_text() == "step_000004"
+    assert (out / "pretrained_model" / "model.safetensors").is_file() and (out / "ape.md").is_file()

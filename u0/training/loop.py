@@ -192,8 +192,11 @@ def train(cfg: DictConfig) -> Path:
     last_good = resume_from
     stop_at = tcfg.stop_at_step if tcfg.stop_at_step is not None else tcfg.steps
 
+    last_saved_step = start_step if resume_from is not None else None  # the same on every rank
+
     def checkpoint(step: int) -> None:
-        nonlocal last_good
+        nonlocal last_good, last_saved_step
+        last_saved_step = step
         accelerator.wait_for_everyone()
         if main:
             last_good = save_checkpoint(
@@ -262,14 +265,14 @@ def train(cfg: DictConfig) -> Path:
                 if step >= min(tcfg.steps, stop_at):
                     break
         if step >= tcfg.steps:
-            if last_good is None or not str(last_good).endswith(f"step_{step:06d}"):
+            if last_saved_step != step:
                 checkpoint(step)
             final = ema_policy if ema_policy is not None else raw_policy
             if main:
                 final.save_pretrained(run_dir / "pretrained_model", recipe=recipe)
             if main and cfg.eval.enabled:
                 _final_eval(cfg, final, run_dir)
-        elif step >= stop_at:
+        elif step >= stop_at and last_saved_step != step:
             checkpoint(step)
     finally:
         bar.close()
