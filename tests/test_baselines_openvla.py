@@ -126,3 +126,30 @@ def test_paper_scale_on_meta_device():
     assert parts["projector"] == 2176 * 8704 + 8704 + 8704 * 4096 + 4096 + 4096 * 4096 + 4096
     assert sum(parts.values()) == total
     assert 7.0e9 < total < 7.8e9  # "OpenVLA 7B" (7.5B published, with the unused last ViT blocks)
+
+
+def test_oft_mask_is_causal_prefix_and_bidirectional_action_block():
+    from baselines.openvla import oft_attention_mask
+
+    pm = torch.tensor([[True, True, False]])
+    m = oft_attention_mask(pm, 2, torch.float32)[0, 0] == 0  # (5, 5) allowed
+    assert m[0].tolist() == [True, False, False, False, False]  # causal prefix
+    assert m[3].tolist() == [True, True, False, True, True] and m[4].tolist() == m[3].tolist()
+    assert not m[:2, 3:].any() and m[2].tolist() == [False, False, True, False, False]
+
+
+def test_oft_forward_backward_chunk_and_round_trip(tmp_path):
+    from baselines.openvla import OpenVLAOFTPolicy
+
+    p = tiny_policy("openvla_oft_tiny")
+    assert p.control_mode == "chunk" and p.chunk_size == 16
+    batch = _batch(2)
+    batch["action"] = torch.rand(2, 16, 13) * 2 - 1
+    loss, _ = p(batch)
+    loss.backward()
+    assert torch.isfinite(loss) and p.action_head.fc1.weight.grad is not None
+    obs = synthetic_observation(0, 2)
+    chunk = p.predict_action_chunk(obs)
+    assert chunk.shape == (16, 13)
+    back = load_policy(p.save_pretrained(tmp_path / "oft"))
+    assert isinstance(back, OpenVLAOFTPolicy) and np.array_equal(back.predict_action_chunk(obs), chunk)

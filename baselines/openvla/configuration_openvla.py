@@ -67,3 +67,18 @@ class OpenVLAConfig:
     prompt: str = "In: What action should the robot take to {task}?\nOut:"
     normalization: dict[str, str] = field(default_factory=lambda: {"action": "q01_q99"})
     backbone: dict[str, Any] = field(default_factory=lambda: {"name": "prismatic_tiny"})
+
+
+@dataclass
+class OpenVLAOFTConfig:
+    """OpenVLA-OFT: the same VLM; a whole chunk decoded in one pass (parallel decoding with bidirectional
+    attention over empty action positions) and regressed by an MLP head with an L1 loss."""
+
+    chunk_size: int = 16  # OFT uses 8-25; 16 = U0's H, executed open loop as U0/GR00T do
+    n_action_steps: int = 16
+    action_dim: int = 13
+    head_hidden: int | None = None  # None: the LM width (OFT's MLPResNet hidden size)
+    head_blocks: int = 2
+    prompt: str = "In: What action should the robot take to {task}?\nOut:"
+    normalization: dict[str, str] = field(default_factory=lambda: {"action": "q01_q99"})
+    backbone: dict[str, Any] = field(default_factory=lambda: {"name": "prismatic_tiny"})

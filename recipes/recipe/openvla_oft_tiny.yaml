@@ -1,0 +1,23 @@
+# @package _global_
+# OpenVLA-OFT at CPU scale: openvla_tiny's VLM, a 16-step chunk decoded in one pass (bidirectional
+# attention over empty action positions) and regressed by an MLP head (L1); executed open loop.
+# Budget = u0_tiny's.
+name: openvla_oft_tiny
+train:
+  steps: 2000
+  batch_size: 16
+  lr: 3.0e-4
+  save_every: 500
+policy:
+  kind: openvla_oft
+  chunk_size: 16
+  n_action_steps: 16
+  action_dim: 13
+  head_blocks: 2
+  normalization:
+    action: q01_q99
+  backbone:
+    name: prismatic_tiny
+    num_cameras: 2
+    tune_vision: true
+    tune_lm: true
