@@ -153,3 +153,14 @@ def test_oft_forward_backward_chunk_and_round_trip(tmp_path):
     assert chunk.shape == (16, 13)
     back = load_policy(p.save_pretrained(tmp_path / "oft"))
     assert isinstance(back, OpenVLAOFTPolicy) and np.array_equal(back.predict_action_chunk(obs), chunk)
+
+
+def test_oft_paper_scale_on_meta_device():
+    p = meta_policy("openvla_oft")
+    head = sum(x.numel() for x in p.action_head.parameters())
+    total = sum(x.numel() for x in p.parameters())
+    print("openvla_oft parameters:", total, "action head:", head)
+    d, a = 4096, 13
+    ln = 2 * a * d + 2 * d * 3  # layer_norm1 + (2 block norms + layer_norm2)
+    assert head == ln + (a * d * d + d) + 2 * (d * d + d) + (d * a + a)
+    assert total == sum(x.numel() for x in p.vlm.parameters()) + head
