@@ -28,7 +28,7 @@ import torch  # noqa: E402
 from baselines.testing import tiny_policy  # noqa: E402
 from u0.testing import make_episode, synthetic_observation  # noqa: E402
 
-RECIPES = ("u0_tiny", "u0_tiny_no_cap", "groot_n15_tiny", "pi05_tiny", "openvla_tiny")
+RECIPES = ("u0_tiny", "u0_tiny_no_cap", "groot_n15_tiny", "pi05_tiny", "openvla_tiny", "openvla_oft_tiny")
 
 
 def make_batch(size: int, horizon: int, seed: int = 0) -> dict:
