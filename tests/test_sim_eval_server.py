@@ -167,7 +167,11 @@ def test_concurrent_clients_are_batched_and_each_gets_its_own_actions():
             time.sleep(0.2)  # a slow forward pass: the other clients' requests queue up meanwhile
             return np.stack([self.predict_action_chunk(o) for o in observations])
 
-    srv, thread, address = _start(SlowBatched())
+    # Bind first, serve only once every client has its first request queued: batching is then certain,
+    # not a race between thread start-up and the server's first poll on a loaded machine.
+    srv = PolicyServer(SlowBatched(), "127.0.0.1", 0, max_request_mb=1.0)
+    thread = threading.Thread(target=srv.serve, kwargs={"max_requests": 200}, daemon=True)
+    address = srv.address
     answers: dict[int, list[float]] = {}
 
     def client_loop(cid: int):
@@ -186,6 +190,8 @@ def test_concurrent_clients_are_batched_and_each_gets_its_own_actions():
     try:
         for t in threads:
             t.start()
+        time.sleep(0.5)
+        thread.start()
         for t in threads:
             t.join(60)
     finally:
