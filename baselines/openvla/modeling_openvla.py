@@ -44,7 +44,7 @@ from baselines.openvla.processor_openvla import ActionTokenizer, build_prompts, 
 from u0 import registry
 from u0.backbones.base import Backbone, BackboneOutput
 from u0.policy_base import BasePolicy
-from u0.processor import prepare_images
+from u0.processor import camera_slots, prepare_images
 from u0.sensors.normalizer import Normalizer
 from u0.tokenizer import make_tokenizer
 
@@ -221,9 +221,7 @@ class OpenVLAPolicy(BasePolicy):
     def prefix(self, batch: Mapping[str, Any]) -> tuple[torch.Tensor, torch.Tensor]:
         """Image patches + prompt embeddings (B, T, D) and their mask; the last position is always real."""
         device = self.device
-        images = [batch[k] for k in ("observation.images.ego", "observation.images.wrist")][
-            : self.vlm.num_cameras
-        ]
+        images = camera_slots(batch, self.vlm.num_cameras)
         pixels = prepare_images(images, self.vlm.image_size, self.vlm.image_mean, self.vlm.image_std)
         tasks = batch["task"]
         tasks = [tasks] if isinstance(tasks, str) else list(tasks)

@@ -22,7 +22,7 @@ from baselines.openvla.modeling_openvla import PrismaticVLM
 from baselines.openvla.processor_openvla import build_prompts, tokenize_prompts
 from u0 import registry
 from u0.policy_base import BasePolicy
-from u0.processor import prepare_images
+from u0.processor import camera_slots, prepare_images
 from u0.sensors.normalizer import Normalizer
 
 
@@ -83,9 +83,7 @@ class OpenVLAOFTPolicy(BasePolicy):
     def predict_chunk(self, batch: Mapping[str, Any]) -> torch.Tensor:
         """One forward pass -> (B, H, A) normalised actions."""
         device = self.device
-        images = [batch[k] for k in ("observation.images.ego", "observation.images.wrist")][
-            : self.vlm.num_cameras
-        ]
+        images = camera_slots(batch, self.vlm.num_cameras)
         pixels = prepare_images(images, self.vlm.image_size, self.vlm.image_mean, self.vlm.image_std)
         tasks = batch["task"]
         tasks = [tasks] if isinstance(tasks, str) else list(tasks)

@@ -48,7 +48,7 @@ from baselines.pi05.processor_pi05 import build_prompts, discretize_state
 from u0 import registry
 from u0.backbones.base import Backbone, BackboneOutput
 from u0.policy_base import BasePolicy
-from u0.processor import STATE_KEY, prepare_images
+from u0.processor import STATE_KEY, camera_slots, prepare_images
 from u0.sensors.normalizer import Normalizer
 from u0.tokenizer import make_tokenizer
 
@@ -383,9 +383,7 @@ class Pi05Policy(BasePolicy):
 
     def embed_prefix(self, batch: Mapping[str, Any]) -> tuple[torch.Tensor, torch.Tensor]:
         device = self.device
-        images = [batch[k] for k in ("observation.images.ego", "observation.images.wrist")][
-            : self.vlm.num_cameras
-        ]
+        images = camera_slots(batch, self.vlm.num_cameras)
         pixels = prepare_images(images, self.vlm.image_size, self.vlm.image_mean, self.vlm.image_std)
         ids, mask = self.vlm.tokenizer(self.prompts(batch), self.vlm.max_text_tokens)
         return self.vlm.embed_prefix(pixels.to(device), ids.to(device), mask.to(device))
