@@ -46,6 +46,7 @@ train:
   keep_last: 2
   log_every: 10
   progress: true
+  cpu_threads: null            # torch intra-op threads (null = torch's default); 1 on shared/oversubscribed CPUs
   stop_at_step: null           # end this session early at a step (with a checkpoint); resume later
 
 eval:

@@ -166,3 +166,13 @@ def test_bf16_autocast_path_runs_on_cpu(dataset, tmp_path):
     finally:
         AcceleratorState._reset_state(reset_partial_state=True)
     assert all(np.isfinite(m["loss"]) for m in _metrics(run))
+
+
+def test_recipes_compose_with_their_parts():
+    full, no_cap = compose_recipe("u0_full"), compose_recipe("u0_no_cap")
+    assert full.name == "u0_full" and no_cap.name == "u0_no_cap"
+    assert full.train.batch_size == 256 and full.train.steps == 50000 and full.train.mixed_precision == "bf16"
+    assert full.policy.head.name == "cap" and no_cap.policy.head is None
+    assert no_cap.policy.backbone.name == "eagle2_5" and no_cap.train.steps == 50000
+    assert compose_recipe("u0_tiny_no_cap").policy.head is None
+    assert compose_recipe("u0_tiny", ["train.steps=7"]).train.steps == 7

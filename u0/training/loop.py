@@ -115,6 +115,8 @@ def train(cfg: DictConfig) -> Path:
     from tqdm import tqdm
 
     tcfg = cfg.train
+    if tcfg.get("cpu_threads"):
+        torch.set_num_threads(int(tcfg.cpu_threads))
     accelerator = Accelerator(
         mixed_precision=resolve_mixed_precision(tcfg.mixed_precision),
         gradient_accumulation_steps=tcfg.gradient_accumulation_steps,
