@@ -3,7 +3,7 @@
 Every grasping world holds all six objects: the target and one to three distractors lie on the work
 surface (a factory table or the flat centre of the seabed), the rest wait in a locker below the floor, so
 the instruction — not the scene — says which object to take. The vehicle starts away from the work area —
-3–7 m (factory) or 3–8 m (seabed) from the target (factory: within 90 % of the visibility, so the table
+3.5–7 m (factory) or 3–10 m (seabed) from the target (factory: within 90 % of the visibility, so the table
 is clearly visible), 1.0–2.0 m above the surface — facing it, with the line of sight to the target clear
 (ray cast): at that range a 2.6 cm object is sub-pixel at 128², so what leads the approach is the work
 area (the table, the seabed patch and what lies around it). In ``search_share`` of the episodes the
@@ -215,8 +215,8 @@ def out_of_area(sim: Simulator, margin: float = 6.0) -> str | None:
 
 
 _SCENE_SUFFIX = {"Factory": "factory", "Shallow": "seabed"}
-# Factory: capped further by the coastal water's visibility (6–8 m); the seabed's clear water allows 8 m.
-_START_DISTANCE = {"factory": (3.0, 7.0), "seabed": (3.0, 8.0)}
+# Factory: capped further by the coastal water's visibility (6–8 m); the seabed's clear water allows 10 m.
+_START_DISTANCE = {"factory": (3.5, 7.0), "seabed": (3.0, 10.0)}
 _OBJECT_ID = {
     "blue": "Blue",
     "blueX": "BlueX",
