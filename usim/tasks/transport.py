@@ -1,7 +1,7 @@
 """TransferRed-Shallow: pick up the red cylinder on the seabed and bring it to the yellow basket.
 
 The vehicle starts as in grasping (3–9 m from the object, sometimes turned away: a search turn first). The
-basket (a static open box) sits 4–7 m beyond the object as seen from the start, so the ego camera sees both
+basket (a static open box) sits 5–9 m beyond the object as seen from the start, so the ego camera sees both
 once facing the object (ray-cast check); one to three distractor objects lie near the red one.
 Stage success (SSR): the object gripped and lifted (the grasping rule's "holding" state) at least once.
 Success: the object within ``success_radius_m`` of the basket's centre point. CAP target: the object
@@ -50,7 +50,7 @@ class TransferRedShallow(GraspTask):
     object_name = "red"
     max_duration_s = 360.0
     success_radius_m = 0.5
-    basket_distance: ClassVar[tuple[float, float]] = (4.0, 7.0)
+    basket_distance: ClassVar[tuple[float, float]] = (5.0, 9.0)
     start_distance: ClassVar[tuple[float, float]] = (3.0, 9.0)  # start → object, horizontal
     instructions = (
         "Transfer the red cylinder to the yellow basket.",
