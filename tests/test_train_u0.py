@@ -176,3 +176,19 @@ def test_recipes_compose_with_their_parts():
     assert no_cap.policy.backbone.name == "eagle2_5" and no_cap.train.steps == 50000
     assert compose_recipe("u0_tiny_no_cap").policy.head is None
     assert compose_recipe("u0_tiny", ["train.steps=7"]).train.steps == 7
+
+
+def test_empty_test_split_skips_ape_and_names_the_split(tmp_path):
+    """A collection too small for a test episode still trains; opening the empty split names it."""
+    from u0.training.data import EmptySplitError, open_dataset
+
+    root = write_synthetic_dataset(
+        tmp_path / "data", num_episodes=2, episode_length=16, image_size=32, test_episodes=()
+    )
+    assert json.loads((root / "meta" / "split.json").read_text())["test"] == []
+    run_dir = _run(root, tmp_path / "run", "train.steps=2", "train.save_every=2")
+    assert (run_dir / "pretrained_model" / "model.safetensors").exists()
+    assert "skipped" in (run_dir / "ape.md").read_text()
+    policy = U0Policy.from_pretrained(run_dir / "pretrained_model")
+    with pytest.raises(EmptySplitError, match="'test'"):
+        open_dataset(root, policy, split="test")

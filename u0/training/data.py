@@ -15,6 +15,10 @@ SPLIT_FILE = "meta/split.json"
 EPISODES_FILE = "meta/usim_episodes.jsonl"
 
 
+class EmptySplitError(ValueError):
+    """A split named in meta/split.json has no episodes (tiny collections round 23 % of 2 down to 0)."""
+
+
 def read_split(root: str | Path, split: str) -> list[int]:
     """Episode indices of ``split`` from ``meta/split.json``."""
     path = Path(root) / SPLIT_FILE
@@ -61,6 +65,8 @@ def open_dataset(
     check_features(list(meta.features), policy.dataset_features(), root)
     if episodes is None and split is not None:
         episodes = read_split(root, split)
+        if not episodes:
+            raise EmptySplitError(f"split {split!r} of {root} holds no episodes (see {root / SPLIT_FILE})")
     return LeRobotDataset(
         repo_id,
         root=root,

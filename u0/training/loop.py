@@ -285,7 +285,13 @@ def train(cfg: DictConfig) -> Path:
 
 def _final_eval(cfg: DictConfig, policy, run_dir: Path) -> None:
     from u0.ape import offline_ape, write_ape
+    from u0.training.data import read_split
 
+    if not read_split(cfg.data.root, cfg.data.test_split):
+        message = f"offline APE skipped: split {cfg.data.test_split!r} of {cfg.data.root} has no episodes"
+        print(message)
+        (run_dir / "ape.md").write_text(message + "\n")
+        return
     result = offline_ape(
         policy,
         cfg.data.root,
