@@ -7,9 +7,11 @@
 * ``ScanShip-Ancient`` / ``ScanShip-Modern`` — circle the wreck: six waypoints around the hull at a
   2 / 2.5 m stand-off, visited in a random direction from a random one; the last is beside the first.
 
-Starts face the landmark (dock, tower, pipe, hull) within the episode's water visibility and are checked
-by ray casting to see it from the left camera; they are never next to the goal (goto: >= ``min_start_m``,
-3x / 6x the success radius; waypoint tasks: >= the first waypoint's radius + 1 m). Success: every
+Starts are drawn facing the landmark (dock, tower, pipe, hull) within the episode's water visibility and
+checked by ray casting to see it from the left camera; then about half are turned away from it
+(``search_share``: the episode opens with a turn-until-seen search). They are never next to the goal
+(goto: >= ``min_start_m``, 10x / 4x the success radius; waypoint tasks: >= the first waypoint's radius
++ 1 m, up to ``approach_extra_m`` more). Success: every
 waypoint reached in order (intermediate ones within ``accept_radius_m``), the last within
 ``success_radius_m``. The CAP target is the next waypoint (orientation: the heading from the previous
 waypoint to it; goto tasks: facing the landmark).
