@@ -62,14 +62,15 @@ def test_train_by_recipe_then_sim_eval_closed_loop(recipe, dataset, tmp_path):
         assert 1 <= rec["inferences"] <= 5
 
 
-# Steps to memorise the 2 x 16 training frames at lr 1e-3, the same for every baseline. Calibration (in
-# memory, 2 x 24 frames, batch 16, lr 3e-4, 200 steps): groot_n15_tiny's chunk MSE fell 1.46 -> 0.36,
-# openvla_tiny's greedy-decoded MSE only 0.52 -> 0.47 (teacher-forced token accuracy 59 % at step 150).
-OVERFIT = {"groot_n15_tiny": 400, "pi05_tiny": 400, "openvla_tiny": 400}
+# The same steps and lr for every baseline. Calibration (in memory, 2 x 8 frames, batch 16, lr 1e-3):
+# normalised chunk MSE before -> after 600 steps: groot_n15_tiny 1.36 -> 0.019, pi05_tiny 1.55 -> 0.0064,
+# u0_tiny 1.36 -> 0.014; openvla_tiny 0.52 -> 5e-6 (bin quantisation) after 75 steps.
+OVERFIT_STEPS = 600
+OVERFIT = ("groot_n15_tiny", "openvla_tiny", "pi05_tiny")
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("recipe", sorted(OVERFIT))
+@pytest.mark.parametrize("recipe", OVERFIT)
 def test_overfits_two_episodes(recipe, dataset, tmp_path):
     """Offline APE on the two training episodes falls to a small fraction of the untrained model's."""
     overrides = [
@@ -82,9 +83,9 @@ def test_overfits_two_episodes(recipe, dataset, tmp_path):
     ]
     before = train_recipe(recipe, dataset, tmp_path / "r0", ["train.steps=1", "train.lr=1e-12", *overrides])
     after = train_recipe(
-        recipe, dataset, tmp_path / "r1", [f"train.steps={OVERFIT[recipe]}", "train.lr=1e-3", *overrides]
+        recipe, dataset, tmp_path / "r1", [f"train.steps={OVERFIT_STEPS}", "train.lr=1e-3", *overrides]
     )
     ape0 = json.loads((before / "ape.json").read_text())["overall"]
     ape1 = json.loads((after / "ape.json").read_text())["overall"]
     print(f"{recipe}: train-split APE {ape0:.4f} -> {ape1:.4f}")
-    assert ape1 < 0.3 * ape0
+    assert ape1 < 0.1 * ape0
