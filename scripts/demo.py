@@ -73,6 +73,7 @@ def train(data: Path, run_dir: Path) -> Path:
         f"output_dir={run_dir}",
         f"train.steps={TRAIN_STEPS}",
         f"train.save_every={max(TRAIN_STEPS // 4, 1)}",
+        "eval.enabled=false",  # the offline APE is a later stage, through sim_eval.offline
     ]
     if any((run_dir / "checkpoints").glob("step_*")):
         args.append("resume=true")
@@ -107,9 +108,21 @@ def main() -> None:
     collect(data)
     policy = train(data, run_dir)
     evaluate("evaluate u0_tiny", policy, results, trials=TRIALS)
-    print("\n=== offline APE on the test split (from training)")
-    ape = run_dir / "ape.md"
-    print(ape.read_text() if ape.exists() else "(no ape.md)")
+    offline = OUT / "offline"
+    if not (offline / "offline.md").exists():
+        run(
+            "offline APE",
+            [
+                "-m",
+                "sim_eval.offline",
+                f"policy={policy}",
+                f"data.root={data}",
+                "split=test",
+                f"out={offline}",
+            ],
+        )
+    print("\n=== offline APE on the test split (paper's offline table) + CAP target error")
+    print((offline / "offline.md").read_text())
     print("=== closed-loop results (u0_tiny, reduced protocol)")
     table = results / "tables.md"
     print(table.read_text() if table.exists() else "(no tables.md)")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import inspect
+import json
 from pathlib import Path
 from typing import Any
 
@@ -112,7 +113,14 @@ def policy_name(spec: str) -> str:
         return spec
     if spec.startswith("tcp://"):
         return "server_" + spec[len("tcp://") :].replace(":", "_").replace("/", "_")
-    return Path(spec).resolve().name
+    path = Path(spec).resolve()
+    # A training run's final folder is always called pretrained_model: name it by its recipe instead.
+    try:
+        saved = json.loads((path / "config.json").read_text())
+        recipe_name = (saved.get("recipe") or {}).get("name")
+    except (OSError, ValueError, AttributeError):
+        recipe_name = None
+    return str(recipe_name) if recipe_name else path.name
 
 
 def policy_fingerprint(spec: str) -> str:
