@@ -3,8 +3,6 @@
 SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
-# Python >= 3.12: a python3.12 on PATH, else pyenv's 3.12.1.
-PYTHON312 := $(shell command -v python3.12 >/dev/null 2>&1 && echo python3.12 || echo "env PYENV_VERSION=3.12.1 python3.12")
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export HF_HOME ?= $(CURDIR)/.cache/huggingface
@@ -17,7 +15,7 @@ export TOKENIZERS_PARALLELISM ?= false
 
 $(STAMP): pyproject.toml scripts/ensure_system_deps.sh
 	bash scripts/ensure_system_deps.sh
-	test -x $(PY) || $(PYTHON312) -m venv $(VENV)
+	test -x $(PY) || "$$(bash scripts/find_python.sh)" -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev]'
 	touch $(STAMP)
