@@ -74,6 +74,11 @@ def train(data: Path, run_dir: Path) -> Path:
         f"train.steps={TRAIN_STEPS}",
         f"train.save_every={max(TRAIN_STEPS // 4, 1)}",
         "eval.enabled=false",  # the offline APE is a later stage, through sim_eval.offline
+        # Two cores: decode in the main process and keep decoded items (a small dataset is read ~2 times);
+        # one intra-op thread. Measured here: 54 samples/s vs 26 with 2 DataLoader workers + 2 threads.
+        "data.num_workers=0",
+        "data.cache_items=true",
+        "train.cpu_threads=1",
     ]
     if any((run_dir / "checkpoints").glob("step_*")):
         args.append("resume=true")
