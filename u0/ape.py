@@ -1,6 +1,10 @@
 """Offline APE (paper Table III): MSE between predicted and ground-truth *normalised* action chunks on a
 dataset split, averaged over frames per task category and overall. Works for any ``BasePolicy`` (it only
-needs ``sample_actions`` and the policy's normaliser)."""
+needs ``sample_actions`` and the policy's normaliser).
+
+Every policy is scored in ONE normalisation — min-max to [-1, 1] from the dataset's own stats, the authors'
+choice — whatever it trains with (q01-q99 for OpenVLA and pi0.5): predictions are un-normalised with the
+policy's normaliser first, so the table compares families on equal terms."""
 
 from __future__ import annotations
 
@@ -11,7 +15,8 @@ from pathlib import Path
 import torch
 from torch.utils.data import DataLoader, Subset
 
-from u0.training.data import open_dataset, read_episode_meta, read_split
+from u0.sensors.normalizer import Normalizer
+from u0.training.data import dataset_stats, open_dataset, read_episode_meta, read_split
 
 CATEGORY_COLUMNS = ("navigation", "grasping", "transport", "tracking")
 
@@ -49,15 +54,18 @@ def offline_ape(
     counts: dict[str, int] = defaultdict(int)
     generator = torch.Generator().manual_seed(seed)
     key = policy.action_key
+    shared = Normalizer.from_stats({key: "min_max"}, {key: dataset_stats(root)[key]})
     for batch in loader:
-        pred = policy.sample_actions(batch, generator=generator).float().cpu()
-        gt = policy.normalizer.normalize(key, batch[key].float())
+        gt_env = batch[key].float()
+        pred = policy.sample_actions(batch, generator=generator).float().cpu()[..., : gt_env.shape[-1]]
+        pred = shared.normalize(key, policy.normalizer.unnormalize(key, pred))
+        gt = shared.normalize(key, gt_env)
         valid = (
             ~batch[f"{key}_is_pad"]
             if f"{key}_is_pad" in batch
             else torch.ones(gt.shape[:2], dtype=torch.bool)
         )
-        err = ((pred[..., : gt.shape[-1]] - gt) ** 2).mean(-1)  # (B, H)
+        err = ((pred - gt) ** 2).mean(-1)  # (B, H)
         per_frame = (err * valid).sum(-1) / valid.sum(-1).clamp_min(1)
         for ep, value in zip(batch["episode_index"].tolist(), per_frame.tolist()):
             cat = categories.get(int(ep), "unknown")
