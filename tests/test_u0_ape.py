@@ -1,4 +1,4 @@
-"""The offline APE scores every policy family in one normalisation (dataset min-max), whatever it trains with."""
+"""Offline APE scores every policy family in one normalisation (dataset min-max), whatever it trains with."""
 
 import numpy as np
 import pytest
