@@ -2,11 +2,13 @@
 
 import mujoco
 import numpy as np
+import pytest
 
-from usim.experts.allocation import HEAVY_TAM, fallback_allocate, thrust_to_command
+from usim.experts.allocation import make_allocator
 from usim.experts.arm_ik import MujocoArmIK, planar_two_link
 from usim.experts.control import PID, LOSGuidance, saturate_norm, wrap_angle, yaw_of, yaw_rotation
 from usim.experts.noise import NoiseConfig, NoiseInjector
+from usim.robot.allocation import ThrustAllocator
 
 
 def test_pid_anti_windup_limits_integral_under_saturation():
@@ -42,14 +44,15 @@ def test_los_advances_and_aims_ahead():
 
 
 def test_allocation_directions():
-    fwd = fallback_allocate(np.array([40.0, 0, 0, 0, 0, 0]))
-    up = fallback_allocate(np.array([0, 0, 40.0, 0, 0, 0]))
+    allocate, model = make_allocator(), ThrustAllocator()
+    fwd = allocate(np.array([40.0, 0, 0, 0, 0, 0]))
+    up = allocate(np.array([0, 0, 40.0, 0, 0, 0]))
     assert np.all(np.abs(fwd) <= 1) and np.all(np.abs(up) <= 1)
-    # Thrust implied by the commands reproduces the wrench direction.
-    f = np.linalg.pinv(HEAVY_TAM) @ np.array([40.0, 0, 0, 0, 0, 0])
-    assert np.allclose(np.sign(fwd[np.abs(f) > 1]), np.sign(f[np.abs(f) > 1]))
-    assert np.allclose(up[:4], 0.0) and np.all(np.abs(up[4:]) > 0.05)
-    assert thrust_to_command(np.array([1e6]))[0] == 1.0  # saturates at full command
+    # The commands reproduce the requested wrench through the simulator's own thruster model.
+    np.testing.assert_allclose(model.wrench(fwd), [40.0, 0, 0, 0, 0, 0], atol=0.5)
+    np.testing.assert_allclose(model.wrench(up), [0, 0, 40.0, 0, 0, 0], atol=0.5)
+    assert np.all(np.abs(up[:4]) <= 0.05 + 1e-6) and np.all(np.abs(up[4:]) > 0.05)  # deadband: no thrust
+    assert np.max(np.abs(allocate(np.array([1e6, 0, 0, 0, 0, 0])))) == pytest.approx(1.0)  # saturates
 
 
 def test_planar_two_link_reaches():
