@@ -11,6 +11,7 @@ import resource
 import shutil
 import sys
 import time
+import uuid
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -118,7 +119,8 @@ def _run_workers(
     Raises WriteError / RuntimeError."""
     who = resource.RUSAGE_SELF if cfg.workers == 1 else resource.RUSAGE_CHILDREN
     cpu0 = _cpu_seconds(who)
-    run_id = time.strftime("%Y%m%d%H%M%S") + f"-{os.getpid()}"
+    # Unique even for two runs of one process within a second (a resume right after a short run).
+    run_id = time.strftime("%Y%m%d%H%M%S") + f"-{os.getpid()}-{uuid.uuid4().hex[:6]}"
     bar = _progress(len(todo), cfg.progress)
     frames = 0
     t0 = time.perf_counter()
