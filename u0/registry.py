@@ -22,11 +22,20 @@ _BUILTIN_MODULES = (
     "u0.action",
     "u0.heads",
     "u0.policy",
-    "baselines",
 )
-# Heavy plug-in packages (their imports pull timm, wandb, ...): imported only when a name is not found
-# among the lighter built-ins, or when the full list is asked for.
-_LATE_MODULES = ("baselines",)
+# Plug-in packages (the baselines, a user's own VLA family) announce themselves through the package
+# entry-point group ``u0.plugins`` (pyproject: ``[project.entry-points."u0.plugins"]``), so u0 never names
+# a package built on top of it. They are imported only when a name is not found among the built-ins, or
+# when the full list is asked for: their imports are heavy (timm, ...).
+PLUGIN_GROUP = "u0.plugins"
+
+
+def _plugin_modules() -> list[str]:
+    from importlib.metadata import entry_points
+
+    return [ep.value for ep in entry_points(group=PLUGIN_GROUP)]
+
+
 _builtins_loaded = False
 _late_loaded = False
 
@@ -62,16 +71,16 @@ def _import_all(modules) -> None:
 def load_builtins(include_late: bool = True) -> None:
     """Import the modules that register the built-in parts (idempotent).
 
-    ``include_late=False`` skips the heavy plug-in packages (``baselines``) so that building a U0 part
-    does not pay for importing every baseline.
+    ``include_late=False`` skips the plug-in packages (entry points ``u0.plugins``, e.g. ``baselines``) so
+    that building a U0 part does not pay for importing every baseline.
     """
     global _builtins_loaded, _late_loaded
     if not _builtins_loaded:
         _builtins_loaded = True
-        _import_all(m for m in _BUILTIN_MODULES if m not in _LATE_MODULES)
+        _import_all(_BUILTIN_MODULES)
     if include_late and not _late_loaded:
         _late_loaded = True
-        _import_all(_LATE_MODULES)
+        _import_all(_plugin_modules())
 
 
 def available(kind: str) -> list[str]:
