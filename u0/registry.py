@@ -60,12 +60,20 @@ def register(kind: str, name: str) -> Callable[[Callable[..., Any]], Callable[..
 
 
 def _import_all(modules) -> None:
+    """Import each module and, for a package, every module in it: a new part file registers itself
+    without an edit of the package's ``__init__``."""
+    import pkgutil
+
     for module in modules:
         try:
-            importlib.import_module(module)
+            mod = importlib.import_module(module)
         except ModuleNotFoundError as err:  # a part package not written yet must not break the rest
             if err.name != module:
                 raise
+            continue
+        for info in pkgutil.iter_modules(getattr(mod, "__path__", [])):
+            if not info.name.startswith("_"):
+                importlib.import_module(f"{module}.{info.name}")
 
 
 def load_builtins(include_late: bool = True) -> None:
