@@ -6,16 +6,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from u0.backbones.eagle import EAGLE_VISION, TINY_VISION
+
 # Published sizes: SigLIP so400m/14 at 224 px (256 tokens per image), Gemma 2B, Gemma 300M expert.
-SIGLIP_SO400M = dict(
-    hidden_size=1152,
-    intermediate_size=4304,
-    num_hidden_layers=27,
-    num_attention_heads=16,
-    image_size=224,
-    patch_size=14,
-    vision_use_head=False,
-)
+SIGLIP_SO400M = dict(EAGLE_VISION)  # the same published SigLIP tower as U0's Eagle backbone
 GEMMA_2B = dict(
     vocab_size=257152,
     hidden_size=2048,
@@ -40,15 +34,7 @@ GEMMA_300M = dict(
 )
 # Tiny (CPU): the vision tower and LM widths of u0_tiny (64-d SigLIP, 128-d 2-layer LM, byte vocab) and a
 # half-width expert, as the 300M expert is about half of Gemma 2B's width.
-SIGLIP_TINY = dict(
-    hidden_size=64,
-    intermediate_size=128,
-    num_hidden_layers=2,
-    num_attention_heads=4,
-    image_size=64,
-    patch_size=16,
-    vision_use_head=False,
-)
+SIGLIP_TINY = dict(TINY_VISION)  # exactly u0_tiny's vision tower: the comparison stays fair by construction
 GEMMA_TINY = dict(
     vocab_size=259,
     hidden_size=128,
