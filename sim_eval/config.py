@@ -8,6 +8,7 @@ Unknown keys and bad values raise a ``ConfigError`` that names the valid choices
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -15,7 +16,7 @@ from typing import Any
 from omegaconf import OmegaConf
 from omegaconf.errors import MissingMandatoryValue, OmegaConfBaseException
 
-CONTROL_MODES = ("chunk", "receding", "async")
+CONTROL_MODES = ("chunk", "receding", "async", "ensemble")
 
 
 class ConfigError(ValueError):
@@ -30,9 +31,10 @@ class EvalConfig:
     tasks: str = "all"  # all | a category | comma-separated task ids
     trials: str = "paper"  # paper (40 per task, 20 for inspect/scan/follow) | N per task
     out: str = ""  # results folder; default results/<policy name>
-    mode: str = "auto"  # auto (the policy's control_mode) | chunk | receding | async
+    mode: str = "auto"  # auto (the policy's control_mode) | chunk | receding | async | ensemble
     execute_steps: int = 0  # chunk mode: actions executed per inference; 0 = the policy's chunk_size
     latency_ms: float = -1.0  # async mode: fixed inference latency; < 0 = measured wall-clock time
+    ensemble_coeff: float = 0.01  # ensemble mode: ACT's m in w_i = exp(-m * i), i = 0 the oldest prediction
     workers: int = 1  # parallel simulator processes (spawn)
     serve: bool = False  # checkpoint policies with workers > 1: one shared policy server process
     port: int = 0  # serve=true: port of that server (0 = pick a free one)
@@ -139,6 +141,22 @@ def check_eval_config(cfg: EvalConfig) -> None:
         raise ConfigError(f"seed_base must be >= 0, got {cfg.seed_base}")
     if cfg.execute_steps < 0 or cfg.max_steps < 0 or cfg.videos < 0:
         raise ConfigError("execute_steps, max_steps and videos must be >= 0")
+    if not math.isfinite(cfg.ensemble_coeff):
+        raise ConfigError(f"ensemble_coeff must be a finite number, got {cfg.ensemble_coeff}")
+    if cfg.mode == "ensemble" and cfg.execute_steps:
+        raise ConfigError(
+            f"execute_steps={cfg.execute_steps} does not apply to mode=ensemble, which infers at every "
+            "step and executes the weighted average of all predictions for it; drop execute_steps or use "
+            "mode=chunk"
+        )
+
+
+def loop_options(mode: str, execute_steps: int, latency_ms: float, ensemble_coeff: float) -> dict[str, Any]:
+    """The control-loop options as requested (``mode`` may be ``auto``); the header adds the modes run."""
+    loop: dict[str, Any] = {"mode": mode, "execute_steps": execute_steps, "latency_ms": latency_ms}
+    if mode == "ensemble":
+        loop["ensemble_coeff"] = ensemble_coeff
+    return loop
 
 
 def to_plain(cfg: Any) -> dict[str, Any]:

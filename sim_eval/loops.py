@@ -10,8 +10,11 @@
   policy, the server's inference time alone: waiting behind other workers is ``queue_ms_mean``).
   Latency 0 makes ``async`` identical to ``receding``. The simulator never waits for the policy. Until
 the first result lands the robot holds still (``initial_action``).
+* ``ensemble`` — ACT's temporal ensembling: infer at every step and execute the weighted average of every
+  recent chunk's prediction for this step (``sim_eval.ensemble``, coefficient ``ensemble_coeff``).
 
-``chunk`` and ``receding`` pause simulated time during inference, as the paper's synchronous loops do.
+``chunk``, ``receding`` and ``ensemble`` pause simulated time during inference, as the paper's synchronous
+loops do.
 
 Every trial ends with a record. A policy (or policy-client) exception, a wrong action shape or a non-finite
 action fails the trial with the reason in ``failure`` (``policy_error: ...``); only the env's own
@@ -32,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from .config import CONTROL_MODES
+from .ensemble import TemporalEnsembler
 from .metrics import mean_target_distance, path_efficiency, spl_term
 from .policies import ACTION_DIM, BuiltinPolicy, inference_seed, predict_seeded
 from .protocol import TrialJob
@@ -44,6 +48,7 @@ class LoopSettings:
     mode: str = "auto"
     execute_steps: int = 0  # chunk mode; 0 = policy.n_action_steps if it has one, else policy.chunk_size
     latency_ms: float = -1.0  # async mode; < 0 = measured
+    ensemble_coeff: float = 0.01  # ensemble mode: w_i = exp(-m * i), i = 0 the oldest prediction
     max_steps: int = 0  # 0 = until the env terminates or truncates
     dt: float = DT
 
@@ -202,6 +207,7 @@ def run_trial(
     fixed_latency = settings.latency_ms / 1000.0 if settings.latency_ms >= 0 else None
 
     queue: list[np.ndarray] = []
+    ensembler = TemporalEnsembler(settings.ensemble_coeff) if mode == "ensemble" else None
     current = initial_action(env, obs)
     pending: tuple[int, np.ndarray] | None = None  # async: (first step it applies at, action)
     latencies: list[float] = []
@@ -230,6 +236,8 @@ def run_trial(
                 action = queue.pop(0)
             elif mode == "receding":
                 action = infer(obs, info)[0]
+            elif ensembler is not None:
+                action = ensembler.update(infer(obs, info))
             else:  # async
                 if pending is not None and steps >= pending[0]:
                     current, pending = pending[1], None
@@ -294,6 +302,8 @@ def run_trial(
         "wall_s": time.perf_counter() - wall0,
         "timing_s": dict(timers.seconds),
     }
+    if ensembler is not None:
+        record["ensemble_coeff"] = ensembler.coeff
     if job.instruction is not None:
         record["instruction_override"] = True
     if policy_error is not None:

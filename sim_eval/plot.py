@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from .config import ConfigError, PlotConfig, parse_overrides
+from .config import ConfigError, PlotConfig, loop_options, parse_overrides
 from .protocol import CATEGORIES
 from .results import write_atomic
 
@@ -49,7 +49,17 @@ def load_summary(folder: Path) -> dict[str, Any]:
         "done": len(chosen),
         "complete": len(chosen) >= plan["planned"],
     }
-    summary["conditions"] = {"seed_base": run.get("seed_base", 0), "instructions": run.get("instructions")}
+    loop = loop_options(
+        run.get("mode", "auto"),
+        run.get("execute_steps", 0),
+        run.get("latency_ms", -1.0),
+        run.get("ensemble_coeff", 0.01),
+    )
+    summary["conditions"] = {
+        "seed_base": run.get("seed_base", 0),
+        "instructions": run.get("instructions"),
+        "loop": {**loop, "modes_run": sorted({str(r.get("mode")) for r in chosen})},
+    }
     return summary
 
 

@@ -28,7 +28,7 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
-from .config import EvalConfig, check_eval_config
+from .config import EvalConfig, check_eval_config, loop_options
 from .loops import LoopSettings, instrument_env, run_trial
 from .metrics import summarise
 from .policies import build_policy, check_policy_spec, policy_fingerprint, policy_name
@@ -83,6 +83,8 @@ def run_identity(cfg: EvalConfig, instructions: dict[str, list[str]] | None = No
     ident["instructions"] = cfg.instructions or None
     ident["instructions_sha256"] = instructions_digest(instructions)
     ident["trial_version"] = TRIAL_VERSION
+    if cfg.mode == "ensemble":  # only then does it change a trial (and older folders resume unchanged)
+        ident["ensemble_coeff"] = cfg.ensemble_coeff
     if cfg.policy == "expert":
         ident["expert_factory"] = cfg.expert_factory
     return ident
@@ -105,10 +107,11 @@ def run_plan(cfg: EvalConfig, jobs: list[TrialJob]) -> dict[str, Any]:
 
 
 def conditions(cfg: EvalConfig) -> dict[str, Any]:
-    """The held-out conditions of the run, for summary.json and the tables' header."""
+    """The held-out conditions and the control loop of the run, for summary.json and the tables' header."""
     return {
         "seed_base": cfg.seed_base,
         "instructions": cfg.instructions or None,
+        "loop": loop_options(cfg.mode, cfg.execute_steps, cfg.latency_ms, cfg.ensemble_coeff),
     }
 
 
@@ -121,7 +124,11 @@ class TrialWorker:
         self.policy = build_policy(cfg.policy, device=cfg.device, expert_factory=cfg.expert_factory)
         self.make_env = load_callable(cfg.env_factory)
         self.settings = LoopSettings(
-            mode=cfg.mode, execute_steps=cfg.execute_steps, latency_ms=cfg.latency_ms, max_steps=cfg.max_steps
+            mode=cfg.mode,
+            execute_steps=cfg.execute_steps,
+            latency_ms=cfg.latency_ms,
+            ensemble_coeff=cfg.ensemble_coeff,
+            max_steps=cfg.max_steps,
         )
         self._env_task: str | None = None
         self._env: Any = None
@@ -263,6 +270,11 @@ def write_reports(out: Path, name: str, jobs: list[TrialJob], cond: dict[str, An
     records = planned_records(read_trials(out / TRIALS), {j.key: j.seed for j in jobs})
     summary = summarise_planned(records, jobs)
     summary["conditions"] = dict(cond or {})
+    if "loop" in summary["conditions"]:  # what mode=auto resolved to, from the trials themselves
+        summary["conditions"]["loop"] = {
+            **summary["conditions"]["loop"],
+            "modes_run": sorted({str(r.get("mode")) for r in records}),
+        }
     write_atomic(out / "summary.json", dump_json(summary))
     write_atomic(out / "trials.csv", trials_csv(records))
     write_atomic(out / "tables.md", tables_markdown([(name, summary)]))

@@ -8,7 +8,7 @@ is in the per-task table as SPL(A) and in summary.json as ``spl``. MTD is likewi
 over every trial is the per-task table's MTD(all) column.
 
 A group with fewer trials than the run planned is marked INCOMPLETE in its cell, and the header of the
-tables says so, with the run's plan and held-out conditions (seed base, instruction file).
+tables says so, with the run's plan, held-out conditions (seed base, instruction file) and control loop.
 """
 
 from __future__ import annotations
@@ -143,7 +143,25 @@ def run_header(name: str, summary: Mapping[str, Any]) -> str:
         f"instructions={cond['instructions']}" if cond.get("instructions") else "the tasks' own instructions"
     )
     state = f"**INCOMPLETE: {n} of {planned} planned trials**" if planned > n else f"{n}/{planned} trials"
-    return f"- **{name}**: {state}; {seeds}; {instr}"
+    loop = f"; {loop_label(cond['loop'])}" if cond.get("loop") else ""
+    return f"- **{name}**: {state}; {seeds}; {instr}{loop}"
+
+
+def loop_label(loop: Mapping[str, Any]) -> str:
+    """The control loop in words: ``loop ensemble (m=0.01)``, ``loop chunk (4 actions per inference)``."""
+    requested = str(loop.get("mode", "auto"))
+    modes = list(loop.get("modes_run") or ([] if requested == "auto" else [requested]))
+    details = ["mode=auto"] if requested == "auto" else []
+    if "chunk" in modes:
+        n = int(loop.get("execute_steps") or 0)
+        details.append(f"{n} actions per inference" if n else "the policy's own actions per inference")
+    if "async" in modes:
+        ms = float(loop.get("latency_ms", -1.0))
+        details.append(f"fixed latency {ms:g} ms" if ms >= 0 else "measured latency")
+    if "ensemble" in modes:
+        details.append(f"m={float(loop.get('ensemble_coeff', 0.01)):g}")
+    name = ", ".join(modes) if modes else requested
+    return f"loop {name}" + (f" ({', '.join(details)})" if details else "")
 
 
 def tables_markdown(runs: Sequence[tuple[str, Mapping[str, Any]]], note: str = "") -> str:
