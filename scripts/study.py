@@ -5,6 +5,7 @@
     python scripts/study.py                              # preset=cpu (recipes/study/cpu.yaml)
     python scripts/study.py preset=micro out=/tmp/s      # the test-scale study
     python scripts/study.py train.steps=3000 models=[u0_tiny]   # any preset key, as a dotlist override
+    python scripts/study.py preset=nav eval.mode.u0_tiny=ensemble   # a control loop other than the paper's
     python scripts/study.py stages=collect,train         # only some stages (the rest later)
 
 Like the demo, every stage is one of the project's own commands, run as a subprocess. A finished stage
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import shlex
 import shutil
@@ -74,7 +76,7 @@ def load_study(preset: str, overrides: list[str]) -> DictConfig:
     """The preset (after its ``defaults:`` parent) with ``key=value`` overrides; unknown keys refused."""
     cfg = _load_yaml(preset)
     OmegaConf.set_struct(cfg, True)
-    for open_map in (cfg.eval.execute_steps, cfg.train.per_model):  # keyed by recipe: any recipe may appear
+    for open_map in (cfg.eval.execute_steps, cfg.eval.mode, cfg.train.per_model):  # keyed by recipe
         OmegaConf.set_struct(open_map, False)
     try:
         cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(overrides))
@@ -88,11 +90,32 @@ def load_study(preset: str, overrides: list[str]) -> DictConfig:
         raise StudyError(
             f"stage config: budget.model={cfg.budget.model!r} is not in models {list(cfg.models)}"
         )
-    for section in ("train.per_model", "eval.execute_steps"):
+    for section in ("train.per_model", "eval.execute_steps", "eval.mode"):
         bad = [m for m in OmegaConf.select(cfg, section) if m not in cfg.models]
         if bad:
             raise StudyError(f"stage config: {section} names {bad}, not in models {list(cfg.models)}")
+    check_eval_modes(cfg)
     return cfg
+
+
+def check_eval_modes(cfg: DictConfig) -> None:
+    """``eval.mode`` values are sim_eval's loops; ``execute_steps`` only where the loop is ``chunk``."""
+    from sim_eval.config import CONTROL_MODES
+
+    valid = ("auto", *CONTROL_MODES)
+    for model, mode in cfg.eval.mode.items():
+        if mode not in valid:
+            raise StudyError(
+                f"stage config: eval.mode.{model}={mode!r} is unknown; valid: {', '.join(valid)}"
+            )
+        if mode not in ("auto", "chunk") and model in cfg.eval.execute_steps:
+            raise StudyError(
+                f"stage config: eval.execute_steps.{model} applies to chunk mode only, but eval.mode.{model}="
+                f"{mode}; drop one of them"
+            )
+    coeff = cfg.eval.ensemble_coeff
+    if not isinstance(coeff, int | float) or isinstance(coeff, bool) or not math.isfinite(coeff):
+        raise StudyError(f"stage config: eval.ensemble_coeff must be a finite number, got {coeff!r}")
 
 
 def sim_fingerprint() -> str:
@@ -113,6 +136,13 @@ def _digest(obj: Any) -> str:
 def identity(cfg: DictConfig, sim: str) -> dict[str, Any]:
     plain = OmegaConf.to_container(cfg, resolve=True)
     plain.pop("run", None)
+    # Loop options that change nothing stay out of the hash, so studies made before they existed keep
+    # their folders: no eval.mode override, and the coefficient unless some model is ensembled.
+    ev = plain.get("eval", {})
+    if not ev.get("mode"):
+        ev.pop("mode", None)
+    if "ensemble" not in (ev.get("mode") or {}).values():
+        ev.pop("ensemble_coeff", None)
     return {"study": plain, "sim": sim}
 
 
@@ -377,6 +407,10 @@ class Study:
         args += [f"max_steps={e.max_steps}", f"out={self.dir / 'eval' / f'{model}{tag}'}"]
         if model in e.execute_steps:
             args.append(f"execute_steps={e.execute_steps[model]}")
+        if model in e.mode:
+            args.append(f"mode={e.mode[model]}")
+            if e.mode[model] == "ensemble":
+                args.append(f"ensemble_coeff={e.ensemble_coeff}")
         self.run(stage, args)
 
     def budget(self) -> None:

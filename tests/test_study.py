@@ -62,6 +62,36 @@ def test_identity_separates_configs_but_not_run_options(tmp_path):
     assert b.train_dir("u0_tiny") != a.train_dir("u0_tiny")
 
 
+def test_eval_mode_per_model_is_a_lever_with_its_own_identity(tmp_path, monkeypatch):
+    def folder(*args):
+        return study.Study(study.load_study("micro", list(args)), tmp_path, [], log=lambda s: None)
+
+    a, e = folder(), folder("eval.mode={u0_tiny: ensemble}")
+    assert e.dir != a.dir and e.train_dir("u0_tiny") == a.train_dir("u0_tiny")
+    assert folder("eval.ensemble_coeff=0.05").dir == a.dir  # unused without an ensembled model
+    assert folder("eval.mode={u0_tiny: ensemble}", "eval.ensemble_coeff=0.05").dir != e.dir
+    assert "mode" not in study.identity(a.cfg, "sim")["study"]["eval"]  # default presets hash as before
+    # the stage passes the loop to sim_eval
+    for pol in (e.policy_dir("u0_tiny"), e.policy_dir("u0_tiny_no_cap")):
+        pol.mkdir(parents=True)
+        (pol / "model.safetensors").write_bytes(b"")
+    calls: dict[str, list[str]] = {}
+    monkeypatch.setattr(e, "run", lambda stage, args, done=True: calls.setdefault(stage, args))
+    e.evaluate("u0_tiny")
+    e.evaluate("u0_tiny_no_cap")
+    assert "mode=ensemble" in calls["eval/u0_tiny"] and "ensemble_coeff=0.01" in calls["eval/u0_tiny"]
+    assert not any(x.startswith(("mode=", "ensemble_coeff=")) for x in calls["eval/u0_tiny_no_cap"])
+    bad = [
+        (["eval.mode={u0_tiny: ensembel}"], r"eval.mode.u0_tiny='ensembel' is unknown; valid: auto, chunk, "),
+        (["eval.mode={nope: chunk}"], r"eval.mode names \['nope'\], not in models"),
+        (["eval.mode={u0_tiny: ensemble}", "eval.execute_steps={u0_tiny: 4}"], "chunk mode only"),
+        (["eval.ensemble_coeff=.inf"], "finite number"),
+    ]
+    for args, match in bad:
+        with pytest.raises(study.StudyError, match=match):
+            study.load_study("micro", args)
+
+
 def test_paper_tables_are_self_consistent():
     # the ablation's per-task counts sum to the paper's overall 302/700 and 249/700, and to the online
     # table's category SRs (navigation 87.5 %, grasping 30.0 %)

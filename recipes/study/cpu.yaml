@@ -35,6 +35,8 @@ eval:                          # python -m sim_eval, each model in its paper con
   trials: 8                    # per task, on the evaluation seeds (usim.seeds.eval_seed)
   max_steps: 0                 # 0 = the task's own time limit (the paper's protocol)
   execute_steps: {}            # recipe -> actions per inference in chunk mode (empty: the policy's own)
+  mode: {}                     # recipe -> chunk | receding | async | ensemble (empty: the paper's, mode=auto)
+  ensemble_coeff: 0.01         # ensemble mode: ACT's m, w_i = exp(-m i) with i = 0 the oldest prediction
 run:                           # how to run, not what: not part of the identity
   workers: 2                   # collection and evaluation processes
   train_threads: 1             # torch intra-op threads while training (2 shared cores)
