@@ -1,13 +1,17 @@
-"""Closed-loop throughput of sim_eval: trials per hour per worker, and where the wall time goes.
+"""Closed-loop evaluation throughput per study model: ms per inference, env ms per step, trials per hour.
 
-    .venv/bin/python benchmarks/bench_eval.py [--tasks A,B] [--trials 1] [--image-size 128] [--max-steps 300]
+    .venv/bin/python benchmarks/bench_eval.py [--models u0_tiny,...] [--steps 200] [--image-size 64]
 
-Runs in one process (one worker) for the expert and for a tiny random-init U0 (≈0.8M parameters, u0's
-tiny backbone; chunk mode), with the loop's own timers: ``physics`` = env.reset/step minus camera
-rendering, ``render`` = ``sim.render_cameras``, ``infer`` = the policy's calls (the expert's planning for
-the expert), ``video`` = mp4 composing/encoding (only with --videos). A failing policy runs to the task's
-time limit, so the tiny policy's trials are capped at --max-steps and its full-length rate is projected
-from its measured per-step cost (``trials/h @limit``).
+Each study recipe is built random-init (``baselines.testing.tiny_policy``, as the tests do), saved as a
+checkpoint and opened again the way sim_eval opens any checkpoint (``sim_eval.policies.build_policy``),
+with one torch thread in this one process. It then drives the real USIM env (GotoChargeStation, cameras
+on, the study's 64 px) through ``sim_eval.loops.run_trial`` in its paper control loop (``mode=auto``:
+chunk, receding or async), in ``receding`` and in ``ensemble``, for a prefix of ``--steps`` control steps
+after an untimed 5-step warm-up. A random-init policy fails, and a failed trial runs to the task's time
+limit (180 s = 1800 steps at 10 Hz), so ``trials/h`` is extrapolated from the prefix:
+``3600 / (reset + 1800 x wall per step)``. A trial that ends early (e.g. the vehicle leaves the work area)
+is still timed per step and marked. ``infer ms`` is the median of the policy's calls; ``env ms`` is
+``env.step`` alone (physics + rendering, rendering also apart). Prints the machine load before and after.
 """
 
 from __future__ import annotations
@@ -15,103 +19,150 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
-from dataclasses import replace
+import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sim_eval.config import EvalConfig  # noqa: E402
-from sim_eval.protocol import build_jobs, select_tasks, usim_catalogue  # noqa: E402
-from sim_eval.runner import TrialWorker  # noqa: E402
-
-DEFAULT_TASKS = "GotoChargeStation,PickBlue-Factory,TransferRed-Shallow,FollowBoat"
+RECIPES = ("u0_tiny", "u0_tiny_no_cap", "groot_n15_tiny", "pi05_tiny", "openvla_tiny", "openvla_oft_tiny")
+TASK = "GotoChargeStation"
+WARMUP_STEPS = 5
 
 
-def run(cfg: EvalConfig, tasks: str, trials: int, out: Path) -> list[dict]:
-    jobs = build_jobs(select_tasks(tasks, usim_catalogue()), trials)
-    worker = TrialWorker(cfg, out)
-    try:
-        return [worker.run(j) for j in jobs]
-    finally:
-        worker.close_env()
+class TimedPolicy:
+    """The policy interface, passed through, with the wall time of every ``predict_action_chunk``."""
+
+    def __init__(self, policy):
+        self.policy = policy
+        self.calls: list[float] = []
+
+    def __getattr__(self, name):
+        return getattr(self.policy, name)
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    def predict_action_chunk(self, obs, seed=None):
+        t0 = time.perf_counter()
+        try:
+            return self.policy.predict_action_chunk(obs, seed=seed)
+        finally:
+            self.calls.append(time.perf_counter() - t0)
 
 
-def row(name: str, records: list[dict], max_duration: dict[str, float]) -> list[str]:
-    wall = sum(r["wall_s"] for r in records)
-    steps = sum(r["steps"] for r in records)
-    t = {k: sum(r["timing_s"].get(k, 0.0) for r in records) for k in ("sim", "env_render", "infer", "video")}
-    physics = t["sim"] - t["env_render"]
-    other = wall - t["sim"] - t["infer"] - t["video"]
-    per_step = wall / max(steps, 1)
-    limit_steps = statistics.mean(10 * max_duration[r["task_id"]] for r in records)
-    succ = sum(r["success"] for r in records)
-    share = [f"{100 * x / wall:.0f}%" for x in (physics, t["env_render"], t["infer"], t["video"], other)]
-    return [
-        name,
-        str(len(records)),
-        f"{succ}/{len(records)}",
-        f"{statistics.median(r['duration_s'] for r in records):.1f}",
-        f"{statistics.median(r['wall_s'] for r in records):.2f}",
-        f"{1000 * per_step:.1f}",
-        f"{3600 * len(records) / wall:.0f}",
-        f"{3600 / (per_step * limit_steps):.0f}",
-        *share,
-    ]
+class TimedEnv:
+    """The env, passed through, with the wall time of ``reset`` and of every ``step``."""
+
+    def __init__(self, env):
+        self.env, self.unwrapped = env, env.unwrapped
+        self.reset_s, self.steps = 0.0, []
+
+    def reset(self, **kw):
+        t0 = time.perf_counter()
+        try:
+            return self.env.reset(**kw)
+        finally:
+            self.reset_s = time.perf_counter() - t0
+
+    def step(self, action):
+        t0 = time.perf_counter()
+        try:
+            return self.env.step(action)
+        finally:
+            self.steps.append(time.perf_counter() - t0)
+
+
+def load(uptime: bool = True) -> str:
+    out = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    return out.split("load average:")[-1].strip() if uptime else out
+
+
+def measure(env, policy, mode: str, steps: int, limit_steps: int) -> dict:
+    from sim_eval.loops import LoopSettings, run_trial
+    from sim_eval.protocol import TrialJob
+    from usim.seeds import eval_seed
+
+    job = TrialJob(TASK, "navigation", 0, eval_seed(TASK, 0))
+    run_trial(env.env, policy.policy, job, LoopSettings(mode=mode, max_steps=WARMUP_STEPS))  # warm-up
+    policy.calls.clear()
+    env.steps.clear()
+    render0 = env.unwrapped.timing.get("render", 0.0)
+    rec = run_trial(env, policy, job, LoopSettings(mode=mode, max_steps=steps))
+    n = max(1, rec["steps"])
+    per_step = (rec["wall_s"] - env.reset_s) / n
+    return {
+        "mode": rec["mode"],
+        "steps": rec["steps"],
+        "failure": rec["failure"],
+        "infer_ms": 1000 * statistics.median(policy.calls) if policy.calls else float("nan"),
+        "inferences": len(policy.calls),
+        "env_ms": 1000 * statistics.median(env.steps),
+        "render_ms": 1000 * (env.unwrapped.timing["render"] - render0) / n,
+        "step_ms": 1000 * per_step,
+        "trials_h": 3600 / (env.reset_s + limit_steps * per_step),
+    }
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--tasks", default=DEFAULT_TASKS)
-    ap.add_argument("--trials", type=int, default=1)
-    ap.add_argument("--image-size", type=int, default=128)
-    ap.add_argument("--max-steps", type=int, default=300, help="cap for the tiny policy's trials")
-    ap.add_argument("--videos", action="store_true", help="also record each first trial (video share)")
+    ap.add_argument("--models", default=",".join(RECIPES))
+    ap.add_argument("--steps", type=int, default=200, help="timed control steps per (model, loop)")
+    ap.add_argument("--image-size", type=int, default=64)
+    ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     args = ap.parse_args()
 
+    import torch
+
+    torch.set_num_threads(args.threads)
     import usim
+    from baselines.testing import tiny_policy
+    from sim_eval.loops import instrument_env, resolve_mode
+    from sim_eval.policies import build_policy
 
-    max_duration = {t: usim.get_task(t).max_duration_s for t in args.tasks.split(",")}
-    base = EvalConfig(policy="expert", env={"image_size": args.image_size}, videos=1 if args.videos else 0)
-    with tempfile.TemporaryDirectory() as tmp:
-        from sim_eval.testing import tiny_u0_checkpoint
+    load_before = load(uptime=False)
+    limit_steps = round(usim.get_task(TASK).max_duration_s / 0.1)
+    env = TimedEnv(usim.make(TASK, image_size=args.image_size))
+    instrument_env(env.env)
+    rows = []
+    t_start = time.perf_counter()
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            for recipe in args.models.split(","):
+                tiny_policy(recipe).save_pretrained(Path(tmp) / recipe)
+                policy = TimedPolicy(build_policy(str(Path(tmp) / recipe)))
+                params = sum(p.numel() for p in policy.policy.parameters())
+                paper = resolve_mode(policy.policy, "auto")
+                modes = dict.fromkeys((paper, "receding", "ensemble"))  # pi0.5's paper loop is receding
+                results = {m: measure(env, policy, m, args.steps, limit_steps) for m in modes}
+                rows.append((recipe, params, paper, results))
+                print(f"  {recipe}: done ({time.perf_counter() - t_start:.0f} s)", file=sys.stderr, flush=True)
+    finally:
+        env.env.close()
 
-        tiny_u0_checkpoint(Path(tmp) / "tiny_u0")
-        rows = [
-            row("expert", run(base, args.tasks, args.trials, Path(tmp) / "e"), max_duration),
-            row(
-                "tiny U0 (chunk)",
-                run(
-                    replace(base, policy=str(Path(tmp) / "tiny_u0"), max_steps=args.max_steps),
-                    args.tasks,
-                    args.trials,
-                    Path(tmp) / "t",
-                ),
-                max_duration,
-            ),
-        ]
-    head = [
-        "policy",
-        "trials",
-        "SR",
-        "sim s/trial (med)",
-        "wall s/trial (med)",
-        "wall ms/step",
-        "trials/h/worker",
-        "trials/h @limit",
-        "physics",
-        "render",
-        "infer",
-        "video",
-        "other",
-    ]
-    print(f"tasks: {args.tasks}; image {args.image_size}px; 1 worker; cpu count {os.cpu_count()}")
+    print(f"machine load before: {load_before}")
+    print(f"machine load after:  {load(uptime=False)}")
+    print(
+        f"{TASK}, {args.image_size} px cameras on, {args.threads} torch thread(s), 1 process; "
+        f"{args.steps} timed steps per row (after a {WARMUP_STEPS}-step warm-up), trials/h extrapolated "
+        f"to a full-length failed trial ({limit_steps} steps); cpu count {os.cpu_count()}"
+    )
+    head = ["model", "params", "paper loop", "infer ms (median)", "env ms/step (median)", "render ms/step"]
+    for name in ("paper loop", "receding", "ensemble"):
+        head += [f"{name} ms/step", f"{name} trials/h"]
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
-    for r in rows:
-        print("| " + " | ".join(r) + " |")
+    for recipe, params, paper, res in rows:
+        p = res[paper]
+        cells = [recipe, f"{params / 1e6:.2f}M", paper, f"{p['infer_ms']:.1f}", f"{p['env_ms']:.1f}"]
+        cells.append(f"{p['render_ms']:.1f}")
+        for r in (p, res["receding"], res["ensemble"]):
+            mark = "" if r["failure"] == "max_steps" else f" (ended at step {r['steps']}: {r['failure']})"
+            cells += [f"{r['step_ms']:.1f}{mark}", f"{r['trials_h']:.0f}"]
+        print("| " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

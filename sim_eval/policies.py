@@ -50,14 +50,26 @@ def seed_global_rngs(seed: int) -> None:
         torch.manual_seed(seed)
 
 
+def no_autograd():
+    """``torch.inference_mode()`` if torch is loaded, else nothing: an evaluation only ever infers, and
+    inference mode skips autograd's version counting and view tracking (same numbers, less overhead;
+    docs/study/speed.md). Used around policy calls in sim_eval's processes only, never in training."""
+    import sys
+    from contextlib import nullcontext
+
+    torch = sys.modules.get("torch")
+    return torch.inference_mode() if torch is not None else nullcontext()
+
+
 def predict_seeded(policy: Any, obs: dict, seed: int | None) -> np.ndarray:
     """``policy.predict_action_chunk(obs)`` with its sampling noise fixed by ``seed`` (None: unseeded)."""
-    if seed is None:
+    with no_autograd():
+        if seed is None:
+            return policy.predict_action_chunk(obs)
+        if takes_seed(policy):
+            return policy.predict_action_chunk(obs, seed=seed)
+        seed_global_rngs(seed)
         return policy.predict_action_chunk(obs)
-    if takes_seed(policy):
-        return policy.predict_action_chunk(obs, seed=seed)
-    seed_global_rngs(seed)
-    return policy.predict_action_chunk(obs)
 
 
 class BuiltinPolicy:

@@ -134,7 +134,13 @@ def predict_many(
     Seeded requests (a trial's sampling noise) are run one by one with their seed: one generator cannot
     give each member of a batch its own noise.
     """
-    seeds = seeds or [None] * len(observations)
+    from .policies import no_autograd
+
+    with no_autograd():
+        return _predict_many(policy, observations, seeds or [None] * len(observations))
+
+
+def _predict_many(policy: Any, observations: list[dict], seeds: list[int | None]) -> list[np.ndarray]:
     if any(s is not None for s in seeds):
         from .policies import predict_seeded
 

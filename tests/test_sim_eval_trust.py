@@ -308,3 +308,38 @@ def test_shipped_held_out_phrasings_cover_the_protocol_and_are_unseen():
     for tid, phrasings in pool.items():
         seen = {s.lower().strip() for s in get_task(tid).instructions}
         assert len(phrasings) >= 3 and not {p.lower() for p in phrasings} & seen, tid
+
+
+def test_inference_mode_in_the_loop_changes_no_action(tmp_path):
+    """sim_eval calls policies under torch.inference_mode (a speed-up); the chunks are bit-identical to
+    the same seeded calls with autograd's bookkeeping on."""
+    import torch
+
+    from sim_eval.policies import build_policy
+    from sim_eval.testing import tiny_u0_checkpoint
+
+    tiny_u0_checkpoint(tmp_path / "ck")
+
+    class Both:
+        control_mode, chunk_size = "receding", 16
+
+        def __init__(self, inner):
+            self.inner, self.pairs = inner, []
+
+        def reset(self):
+            self.inner.reset()
+
+        def predict_action_chunk(self, obs, seed=None):
+            fast = self.inner.predict_action_chunk(obs, seed=seed)
+            self.pairs.append((torch.is_inference_mode_enabled(), fast))
+            with torch.inference_mode(False):
+                self.pairs.append(
+                    (torch.is_inference_mode_enabled(), self.inner.predict_action_chunk(obs, seed=seed))
+                )
+            return fast
+
+    policy = Both(build_policy(str(tmp_path / "ck")))
+    run_trial(ToyEnv("ToyPick-A"), policy, TrialJob("ToyPick-A", "grasping", 0, 9), LoopSettings(max_steps=4))
+    assert [mode for mode, _ in policy.pairs] == [True, False] * 4
+    for (_, fast), (_, plain) in zip(policy.pairs[::2], policy.pairs[1::2]):
+        np.testing.assert_array_equal(fast, plain)
