@@ -10,8 +10,9 @@ chunk, receding or async), in ``receding`` and in ``ensemble``, for a prefix of 
 after an untimed 5-step warm-up. A random-init policy fails, and a failed trial runs to the task's time
 limit (180 s = 1800 steps at 10 Hz), so ``trials/h`` is extrapolated from the prefix:
 ``3600 / (reset + 1800 x wall per step)``. A trial that ends early (e.g. the vehicle leaves the work area)
-is still timed per step and marked. ``infer ms`` is the median of the policy's calls; ``env ms`` is
-``env.step`` alone (physics + rendering, rendering also apart). Prints the machine load before and after.
+is still timed per step and marked. ``infer ms`` is the median of the policy's calls; ``env ms`` the mean
+of ``env.step`` alone (physics + rendering; rendering also apart). A second table times one policy call
+with and without ``torch.inference_mode`` (sim_eval's speed-up). Prints the machine load before and after.
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ class TimedEnv:
 
     def __init__(self, env):
         self.env, self.unwrapped = env, env.unwrapped
-        self.reset_s, self.steps = 0.0, []
+        self.reset_s, self.steps, self.render_after_reset = 0.0, [], 0.0
 
     def reset(self, **kw):
         t0 = time.perf_counter()
@@ -67,6 +68,7 @@ class TimedEnv:
             return self.env.reset(**kw)
         finally:
             self.reset_s = time.perf_counter() - t0
+            self.render_after_reset = self.unwrapped.timing.get("render", 0.0)
 
     def step(self, action):
         t0 = time.perf_counter()
@@ -90,7 +92,6 @@ def measure(env, policy, mode: str, steps: int, limit_steps: int) -> dict:
     run_trial(env.env, policy.policy, job, LoopSettings(mode=mode, max_steps=WARMUP_STEPS))  # warm-up
     policy.calls.clear()
     env.steps.clear()
-    render0 = env.unwrapped.timing.get("render", 0.0)
     rec = run_trial(env, policy, job, LoopSettings(mode=mode, max_steps=steps))
     n = max(1, rec["steps"])
     per_step = (rec["wall_s"] - env.reset_s) / n
@@ -100,11 +101,35 @@ def measure(env, policy, mode: str, steps: int, limit_steps: int) -> dict:
         "failure": rec["failure"],
         "infer_ms": 1000 * statistics.median(policy.calls) if policy.calls else float("nan"),
         "inferences": len(policy.calls),
-        "env_ms": 1000 * statistics.median(env.steps),
-        "render_ms": 1000 * (env.unwrapped.timing["render"] - render0) / n,
+        "env_ms": 1000 * statistics.mean(env.steps),
+        "render_ms": 1000 * (env.unwrapped.timing["render"] - env.render_after_reset) / n,
         "step_ms": 1000 * per_step,
         "trials_h": 3600 / (env.reset_s + limit_steps * per_step),
     }
+
+
+def inference_mode_ab(policy, obs, calls: int) -> tuple[float, float]:
+    """Median ms of the same seeded call with autograd's bookkeeping on (sim_eval before it used
+    ``torch.inference_mode``) and through ``predict_seeded`` (now), interleaved; the chunks must agree."""
+    import numpy as np
+    import torch
+
+    from sim_eval.policies import predict_seeded
+
+    plain, fast = [], []
+    for i in range(calls + 2):
+        t0 = time.perf_counter()
+        with torch.inference_mode(False):
+            a = policy.predict_action_chunk(obs, seed=i)
+        t1 = time.perf_counter()
+        b = predict_seeded(policy, obs, i)
+        t2 = time.perf_counter()
+        if not np.array_equal(a, b):
+            raise AssertionError("inference_mode changed the chunk")
+        if i >= 2:  # the first two are warm-up
+            plain.append(t1 - t0)
+            fast.append(t2 - t1)
+    return 1000 * statistics.median(plain), 1000 * statistics.median(fast)
 
 
 def main() -> None:
@@ -113,6 +138,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=200, help="timed control steps per (model, loop)")
     ap.add_argument("--image-size", type=int, default=64)
     ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    ap.add_argument("--ab-calls", type=int, default=30, help="calls per side of the inference_mode A/B")
     args = ap.parse_args()
 
     import torch
@@ -138,8 +164,12 @@ def main() -> None:
                 paper = resolve_mode(policy.policy, "auto")
                 modes = dict.fromkeys((paper, "receding", "ensemble"))  # pi0.5's paper loop is receding
                 results = {m: measure(env, policy, m, args.steps, limit_steps) for m in modes}
-                rows.append((recipe, params, paper, results))
-                print(f"  {recipe}: done ({time.perf_counter() - t_start:.0f} s)", file=sys.stderr, flush=True)
+                obs, _ = env.env.reset(seed=1)
+                ab = inference_mode_ab(policy.policy, obs, args.ab_calls) if args.ab_calls else None
+                rows.append((recipe, params, paper, results, ab))
+                print(
+                    f"  {recipe}: done ({time.perf_counter() - t_start:.0f} s)", file=sys.stderr, flush=True
+                )
     finally:
         env.env.close()
 
@@ -150,12 +180,12 @@ def main() -> None:
         f"{args.steps} timed steps per row (after a {WARMUP_STEPS}-step warm-up), trials/h extrapolated "
         f"to a full-length failed trial ({limit_steps} steps); cpu count {os.cpu_count()}"
     )
-    head = ["model", "params", "paper loop", "infer ms (median)", "env ms/step (median)", "render ms/step"]
+    head = ["model", "params", "paper loop", "infer ms (median)", "env ms/step", "render ms/step"]
     for name in ("paper loop", "receding", "ensemble"):
         head += [f"{name} ms/step", f"{name} trials/h"]
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
-    for recipe, params, paper, res in rows:
+    for recipe, params, paper, res, _ab in rows:
         p = res[paper]
         cells = [recipe, f"{params / 1e6:.2f}M", paper, f"{p['infer_ms']:.1f}", f"{p['env_ms']:.1f}"]
         cells.append(f"{p['render_ms']:.1f}")
@@ -163,6 +193,13 @@ def main() -> None:
             mark = "" if r["failure"] == "max_steps" else f" (ended at step {r['steps']}: {r['failure']})"
             cells += [f"{r['step_ms']:.1f}{mark}", f"{r['trials_h']:.0f}"]
         print("| " + " | ".join(cells) + " |")
+
+    if args.ab_calls:
+        print(f"\nOne policy call on a {TASK} observation, median of {args.ab_calls} interleaved pairs:")
+        print("| model | autograd on (before), ms | torch.inference_mode (after), ms | change |")
+        print("|---|---|---|---|")
+        for recipe, *_rest, (before, after) in rows:
+            print(f"| {recipe} | {before:.1f} | {after:.1f} | {100 * (after - before) / before:+.0f}% |")
 
 
 if __name__ == "__main__":
