@@ -55,6 +55,21 @@ def planned_jobs(study, tag: str = ""):
     return build_jobs(select_tasks(str(study.cfg.eval.tasks), usim_catalogue()), trials)
 
 
+def loop_labels(study, model: str, trials: list[dict[str, Any]]) -> list[str]:
+    """The control loops the trials ran, with their option: ``ensemble (m=0.01)`` (from the trials),
+    ``chunk (4 per inference)`` (the study's ``eval.execute_steps``)."""
+    steps = study.cfg.eval.execute_steps.get(model)
+    labels = set()
+    for t in trials:
+        if t["mode"] == "ensemble":
+            labels.add(f"ensemble (m={float(t.get('ensemble_coeff', float('nan'))):g})")
+        elif t["mode"] == "chunk" and steps:
+            labels.add(f"chunk ({steps} per inference)")
+        else:
+            labels.add(str(t["mode"]))
+    return sorted(labels)
+
+
 def load_model(study, model: str, tag: str = "") -> dict[str, Any]:
     """What the study's files say about one model (or one of its budget points, ``tag='@<step>'``).
     Only the planned trials count; a group with fewer is marked INCOMPLETE in the tables."""
@@ -70,7 +85,7 @@ def load_model(study, model: str, tag: str = "") -> dict[str, Any]:
         "trials": trials,
         "summary": summary,
         "offline": _read_json(study.dir / "offline" / f"{model}{tag}" / "offline.json"),
-        "modes": sorted({t["mode"] for t in trials}),
+        "modes": loop_labels(study, model, trials),
         "trials_per_h": 3600 * len(walls) / sum(walls) if walls and sum(walls) > 0 else None,
         "infer_ms": sum(infer) / len(infer) if infer else None,
         "train_sps": metrics[-1].get("samples_per_s") if metrics else None,

@@ -81,6 +81,13 @@ def test_eval_mode_per_model_is_a_lever_with_its_own_identity(tmp_path, monkeypa
     e.evaluate("u0_tiny_no_cap")
     assert "mode=ensemble" in calls["eval/u0_tiny"] and "ensemble_coeff=0.01" in calls["eval/u0_tiny"]
     assert not any(x.startswith(("mode=", "ensemble_coeff=")) for x in calls["eval/u0_tiny_no_cap"])
+    from study_report import loop_labels
+
+    trials = [{"mode": "ensemble", "ensemble_coeff": 0.01}, {"mode": "chunk"}]
+    assert loop_labels(e, "u0_tiny", trials) == ["chunk", "ensemble (m=0.01)"]
+    four = folder("eval.execute_steps={u0_tiny: 4}")
+    assert loop_labels(four, "u0_tiny", trials[1:]) == ["chunk (4 per inference)"]
+    assert loop_labels(four, "u0_tiny_no_cap", trials[1:]) == ["chunk"]
     bad = [
         (["eval.mode={u0_tiny: ensembel}"], r"eval.mode.u0_tiny='ensembel' is unknown; valid: auto, chunk, "),
         (["eval.mode={nope: chunk}"], r"eval.mode names \['nope'\], not in models"),
