@@ -16,6 +16,10 @@ from sim_eval.testing import DT, ToyEnv, ToyPolicy
 TOY = ["task_source=sim_eval.testing:toy_catalogue", "env_factory=sim_eval.testing:make_toy_env"]
 
 
+def _quiet(_msg):
+    pass
+
+
 def test_weights_and_averages_computed_by_hand():
     # chunks of 3 one-dimensional actions, inferred at steps 0..3; m = 0.5, w = 1, e^-0.5, e^-1 oldest first
     ens = TemporalEnsembler(0.5)
@@ -90,7 +94,7 @@ def test_runner_records_the_mode_and_refuses_bad_options(tmp_path):
     def cfg(*extra):
         return parse_overrides(EvalConfig, [*TOY, "videos=0", "policy=random", "tasks=ToyGoto-A", *extra])
 
-    s = run_eval(cfg("trials=2", "mode=ensemble", "ensemble_coeff=0.05", f"out={tmp_path / 'e'}"), log=print)
+    s = run_eval(cfg("trials=2", "mode=ensemble", "ensemble_coeff=0.05", f"out={tmp_path / 'e'}"), log=_quiet)
     run = json.loads((tmp_path / "e" / "run.json").read_text())
     assert run["mode"] == "ensemble" and run["ensemble_coeff"] == 0.05
     assert s["conditions"]["loop"] == {
@@ -103,17 +107,17 @@ def test_runner_records_the_mode_and_refuses_bad_options(tmp_path):
     assert "loop ensemble (m=0.05)" in (tmp_path / "e" / "tables.md").read_text()
     # the coefficient is part of the run: another value in the same folder is refused
     with pytest.raises(ConfigError, match="ensemble_coeff: 0.05 -> 0.01"):
-        run_eval(cfg("trials=2", "mode=ensemble", f"out={tmp_path / 'e'}"), log=print)
+        run_eval(cfg("trials=2", "mode=ensemble", f"out={tmp_path / 'e'}"), log=_quiet)
     # other modes do not record it (folders written before ensembling existed resume unchanged)
-    run_eval(cfg("trials=1", "execute_steps=4", "mode=chunk", f"out={tmp_path / 'c'}"), log=print)
+    run_eval(cfg("trials=1", "execute_steps=4", "mode=chunk", f"out={tmp_path / 'c'}"), log=_quiet)
     assert "ensemble_coeff" not in json.loads((tmp_path / "c" / "run.json").read_text())
     assert "loop chunk (4 actions per inference)" in (tmp_path / "c" / "tables.md").read_text()
     with pytest.raises(ConfigError, match="valid: auto, chunk, receding, async, ensemble"):
-        run_eval(cfg("mode=ensembel", f"out={tmp_path / 'x'}"), log=print)
+        run_eval(cfg("mode=ensembel", f"out={tmp_path / 'x'}"), log=_quiet)
     with pytest.raises(ConfigError, match="does not apply to mode=ensemble"):
-        run_eval(cfg("mode=ensemble", "execute_steps=4", f"out={tmp_path / 'x'}"), log=print)
+        run_eval(cfg("mode=ensemble", "execute_steps=4", f"out={tmp_path / 'x'}"), log=_quiet)
     with pytest.raises(ConfigError, match="ensemble_coeff must be a finite number"):
-        run_eval(cfg("mode=ensemble", "ensemble_coeff=inf", f"out={tmp_path / 'x'}"), log=print)
+        run_eval(cfg("mode=ensemble", "ensemble_coeff=inf", f"out={tmp_path / 'x'}"), log=_quiet)
     assert not (tmp_path / "x").exists()  # refused before any folder is made
 
 
