@@ -239,3 +239,20 @@ def test_backbone_freezing_is_a_recipe_option():
     assert not any(p.requires_grad for p in bb.mlp1.parameters())  # GR00T: mlp1 follows tune_visual
     bb = registry.build("backbone", "tiny", tune_vision=False, tune_lm=False, tune_connector=True)
     assert all(p.requires_grad for p in bb.mlp1.parameters())
+
+
+def test_eagle_template_specials_are_one_id_each_and_expand_back_to_the_byte_prompt():
+    from u0.backbones.eagle import TEMPLATE_SPECIALS, EaglePrompt
+
+    tok = ByteTokenizer()
+    plain = EaglePrompt(tok, 2, 4, 64)
+    special = EaglePrompt(tok, 2, 4, 64, template_specials=True)
+    text = ["Go to the <img> charging station."]  # an instruction's own text stays bytes
+    (a, ma), (b, mb) = plain(text), special(text)
+    a, b = a[ma].tolist(), b[mb].tolist()
+    ids = {ByteTokenizer.offset + 0xF8 + i: s for i, s in enumerate(TEMPLATE_SPECIALS)}
+    assert sum(x in ids for x in b) == 3 + 2 + 2 + 2  # im_start x3, im_end x2, <img> x2, </img> x2
+    expanded = [y for x in b for y in ([c + ByteTokenizer.offset for c in ids[x].encode()] if x in ids else [x])]
+    assert expanded == a
+    assert len(b) == len(a) - (3 * 11 + 2 * 9 + 2 * 4 + 2 * 5)  # each special: its bytes - 1 ids fewer
+    assert max(b) < tok.vocab_size + 1  # no new vocabulary: the LM's embedding is unchanged

@@ -25,6 +25,7 @@ policy:
     action: q01_q99
   backbone:
     name: prismatic_tiny
+    max_text_tokens: 176     # bytes: the prompt template (~47) + the longest USIM instruction (~100)
     num_cameras: 2
     tune_vision: true
     tune_lm: true

@@ -1,6 +1,6 @@
 # @package _global_
 # U0 at CPU scale: the same code path as u0_full with a random-init 128-d Eagle-style backbone
-# (4 vision tokens per camera), a 4-block DiT and the CAP head scaled to the width.
+# (16 vision tokens per camera), a 4-block DiT and the CAP head scaled to the width.
 name: u0_tiny
 train:
   steps: 2000
@@ -32,6 +32,8 @@ policy:
     name: tiny
     checkpoint: null       # a GR00T-format folder with the backbone weights
     tokenizer: null        # null = the byte tokenizer (no files needed)
+    max_text_tokens: 128   # bytes: the longest USIM instruction is ~100 (tests/test_instruction_fit.py)
+    template_specials: true  # the chat template's special tokens as one id each, as Eagle's tokenizer has them
     tune_vision: true
     tune_lm: true
   sensor_encoder:

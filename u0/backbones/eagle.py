@@ -14,6 +14,7 @@ Weights: ``checkpoint=<folder>`` loads a local GR00T N1.5 checkpoint strictly (`
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -74,6 +75,7 @@ IMAGE_CONTEXT = "<IMG_CONTEXT>"
 # Eagle's chat template (chat_template.json) with add_generation_prompt, images before the text.
 SYSTEM_TURN = "<|im_start|>system\nYou are a helpful assistant.<|im_end|>\n<|im_start|>user\n"
 ASSISTANT_TURN = "<|im_end|>\n<|im_start|>assistant\n"
+TEMPLATE_SPECIALS = ("<|im_start|>", "<|im_end|>", "<img>", "</img>")  # single tokens in Eagle's vocabulary
 
 
 class EaglePrompt:
@@ -84,8 +86,16 @@ class EaglePrompt:
     ``<IMG_CONTEXT>`` ids, which the backbone replaces.
     """
 
-    def __init__(self, tokenizer, num_cameras: int, tokens_per_image: int, max_text_tokens: int):
+    def __init__(
+        self,
+        tokenizer,
+        num_cameras: int,
+        tokens_per_image: int,
+        max_text_tokens: int,
+        template_specials: bool = False,
+    ):
         self.tokenizer = tokenizer
+        self.template_specials = template_specials
         self.num_cameras, self.tokens_per_image = num_cameras, tokens_per_image
         self.max_text_tokens = max_text_tokens
         if isinstance(tokenizer, ByteTokenizer):
@@ -95,11 +105,26 @@ class EaglePrompt:
             if self.image_token_id is None or self.image_token_id == tokenizer._tok.unk_token_id:
                 raise ValueError(f"tokenizer has no {IMAGE_CONTEXT} token (not an Eagle/GR00T tokenizer)")
         self.pad_id = tokenizer.pad_id
-        head = self._text(SYSTEM_TURN)
+        head = self._template(SYSTEM_TURN)
         for i in range(num_cameras):
-            head += self._text(f"<image {i + 1}><img>") + [self.image_token_id] * tokens_per_image
-            head += self._text("</img>")
-        self._head, self._tail = head, self._text(ASSISTANT_TURN)
+            head += self._template(f"<image {i + 1}><img>") + [self.image_token_id] * tokens_per_image
+            head += self._template("</img>")
+        self._head, self._tail = head, self._template(ASSISTANT_TURN)
+
+    def _template(self, text: str) -> list[int]:
+        """The template's ids. With ``template_specials`` the byte tokenizer gives each of the template's
+        special tokens one id, as Eagle's own tokenizer does (``<|im_start|>`` is one token there, 12 bytes
+        here): the ids of the byte values 0xF8-0xFB, which never occur in UTF-8 text, so the vocabulary
+        stays the same and no instruction can produce them."""
+        if not (self.template_specials and isinstance(self.tokenizer, ByteTokenizer)):
+            return self._text(text)
+        ids: list[int] = []
+        for part in re.split(f"({'|'.join(map(re.escape, TEMPLATE_SPECIALS))})", text):
+            if part in TEMPLATE_SPECIALS:
+                ids.append(ByteTokenizer.offset + 0xF8 + TEMPLATE_SPECIALS.index(part))
+            elif part:
+                ids += self._text(part)
+        return ids
 
     def _text(self, text: str) -> list[int]:
         if isinstance(self.tokenizer, ByteTokenizer):
@@ -125,6 +150,7 @@ class EagleBackboneConfig:
     select_layer: int = 12  # LM layers kept; features = output of this layer (after the final norm)
     num_cameras: int = 2
     max_text_tokens: int = 64  # the instruction's tokens (the template and image tokens come on top)
+    template_specials: bool = False  # byte tokenizer: the chat template's special tokens as one id each
     checkpoint: str | None = None  # local GR00T N1.5 folder
     tokenizer: str | None = None  # None: the checkpoint's tokenizer (paper) or the byte tokenizer (tiny)
     tune_vision: bool = False  # GR00T N1.5 fine-tuning: tune_visual=False (vision tower and mlp1 frozen)
@@ -151,7 +177,9 @@ class EagleBackbone(Backbone):
         self.tokens_per_image = (vision_cfg.image_size // vision_cfg.patch_size) ** 2
         tok_spec = cfg.tokenizer if cfg.tokenizer is not None else cfg.checkpoint
         self.tokenizer = make_tokenizer(tok_spec)
-        self.prompt = EaglePrompt(self.tokenizer, cfg.num_cameras, self.tokens_per_image, cfg.max_text_tokens)
+        self.prompt = EaglePrompt(
+            self.tokenizer, cfg.num_cameras, self.tokens_per_image, cfg.max_text_tokens, cfg.template_specials
+        )
         needed = max(self.tokenizer.vocab_size, self.prompt.image_token_id + 1)
         if needed > text_cfg.vocab_size:
             raise ValueError(f"tokenizer needs {needed} ids but the LM vocab is {text_cfg.vocab_size}")
