@@ -20,7 +20,14 @@ from u0.testing import policy_config
 from u0.training.loop import build_policy
 from usim.tasks.base import _TASKS
 
-STUDY_RECIPES = ["u0_tiny", "u0_tiny_no_cap", "groot_n15_tiny", "pi05_tiny", "openvla_tiny", "openvla_oft_tiny"]
+STUDY_RECIPES = [
+    "u0_tiny",
+    "u0_tiny_no_cap",
+    "groot_n15_tiny",
+    "pi05_tiny",
+    "openvla_tiny",
+    "openvla_oft_tiny",
+]
 HELD_OUT = "sim_eval/instructions/heldout.yaml"
 
 
@@ -50,7 +57,8 @@ def all_instructions() -> list[str]:
 
 def _stats() -> dict:
     def feat(n):
-        return {"min": torch.zeros(n), "max": torch.ones(n), "mean": torch.zeros(n), "std": torch.ones(n), "q01": torch.zeros(n), "q99": torch.ones(n)}
+        lo, hi = torch.zeros(n), torch.ones(n)
+        return {"min": lo, "max": hi, "mean": lo, "std": hi, "q01": lo, "q99": hi}
 
     return {"observation.state": feat(29), "action": feat(13), "observation.target_pose": feat(6)}
 
@@ -89,4 +97,5 @@ def test_every_instruction_is_read_to_its_last_character(recipe):
         a, b = ids([text]), ids([text[:i] + text[i + 1 :]])
         if a.shape == b.shape and torch.equal(a, b):
             cut.append(text)
-    assert not cut, f"{recipe} truncates {len(cut)} instructions, e.g. {cut[-1]!r} ({len(cut[-1].encode())} bytes)"
+    longest = cut[-1] if cut else ""
+    assert not cut, f"{recipe} cuts {len(cut)} instructions, e.g. {longest!r} ({len(longest.encode())} B)"

@@ -252,7 +252,9 @@ def test_eagle_template_specials_are_one_id_each_and_expand_back_to_the_byte_pro
     a, b = a[ma].tolist(), b[mb].tolist()
     ids = {ByteTokenizer.offset + 0xF8 + i: s for i, s in enumerate(TEMPLATE_SPECIALS)}
     assert sum(x in ids for x in b) == 3 + 2 + 2 + 2  # im_start x3, im_end x2, <img> x2, </img> x2
-    expanded = [y for x in b for y in ([c + ByteTokenizer.offset for c in ids[x].encode()] if x in ids else [x])]
+    expanded = []
+    for x in b:
+        expanded += [c + ByteTokenizer.offset for c in ids[x].encode()] if x in ids else [x]
     assert expanded == a
     assert len(b) == len(a) - (3 * 11 + 2 * 9 + 2 * 4 + 2 * 5)  # each special: its bytes - 1 ids fewer
     assert max(b) < tok.vocab_size + 1  # no new vocabulary: the LM's embedding is unchanged
