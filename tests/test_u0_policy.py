@@ -184,3 +184,17 @@ def test_groot_checkpoint_folder_initialises_backbone_and_action_head(tmp_path, 
     save_file({**state, "action_head.new.weight": torch.zeros(2)}, str(extra / "model.safetensors"))
     with pytest.raises(LayoutMismatchError, match=r"1 unexpected: action_expert\.new\.weight"):
         _tiny(overrides=[f"policy.action_head_checkpoint={extra}", "policy.backbone.tokenizer=byte"])
+
+
+def test_hidden_state_dims_are_never_read_and_out_of_range_ones_refused():
+    pwm = list(range(5, 13))
+    policy = _tiny(overrides=[f"policy.hidden_state_dims={pwm}"]).eval()
+    obs = synthetic_observation(0, 3)
+    other = dict(obs, **{"observation.state": np.array(obs["observation.state"], dtype=np.float32).copy()})
+    other["observation.state"][5:13] += 0.7  # the hidden dims change: nothing else does
+    a, b = policy.predict_action_chunk(obs, seed=0), policy.predict_action_chunk(other, seed=0)
+    np.testing.assert_array_equal(a, b)
+    seen = _tiny().eval()  # the same weights without hiding: the change reaches the actions
+    assert not np.array_equal(seen.predict_action_chunk(obs, seed=0), seen.predict_action_chunk(other, seed=0))
+    with pytest.raises(ValueError, match=r"hidden_state_dims \[29\] outside the state's 0..28"):
+        _tiny(overrides=["policy.hidden_state_dims=[29]"])

@@ -51,6 +51,10 @@ class U0Config:
     # A local GR00T N1.5 folder whose action_head.* initialises the DiT and the embodiment MLPs (the
     # backbone reads its own part through backbone.checkpoint).
     action_head_checkpoint: str | None = None
+    # State dims the policy never reads (0 after normalisation, a constant), e.g. [5..12]: the authors'
+    # layout's pwm, the commands just sent. A small behaviour-cloning policy copies its last command from
+    # the state instead of looking (the copycat / inertia problem), and in closed loop never stops a turn.
+    hidden_state_dims: list[int] = field(default_factory=list)
 
 
 def _split(part: Mapping[str, Any] | None, kind: str) -> tuple[str, dict[str, Any]]:
@@ -82,6 +86,9 @@ class U0Policy(BasePolicy):
         )
         if transformed_dim(config.state_dim, config.state_transform) > config.max_state_dim:
             raise ValueError("transformed state exceeds max_state_dim")
+        bad = [d for d in config.hidden_state_dims if not 0 <= int(d) < config.state_dim]
+        if bad:
+            raise ValueError(f"hidden_state_dims {bad} outside the state's 0..{config.state_dim - 1}")
         name, opts = _split(config.sensor_encoder, "sensor_encoder")
         self.state_encoder = registry.build(
             "sensor_encoder",
@@ -120,7 +127,11 @@ class U0Policy(BasePolicy):
         out = self.backbone(inputs["pixel_values"], inputs["input_ids"], inputs["attention_mask"])
         context = self.action_expert.encode_context(out.features, out.mask)
         state = torch.as_tensor(batch[STATE_KEY], device=device).float()
-        state = transform_state(self.normalizer.normalize(STATE_KEY, state), self.config.state_transform)
+        state = self.normalizer.normalize(STATE_KEY, state)
+        if self.config.hidden_state_dims:
+            state = state.clone()
+            state[..., list(self.config.hidden_state_dims)] = 0.0
+        state = transform_state(state, self.config.state_transform)
         state, _ = pad_to(state, self.config.max_state_dim)
         cat_ids = self._embodiment(state.shape[0], device)
         state_token = self.state_encoder(state.unsqueeze(1).to(context.dtype), cat_ids)

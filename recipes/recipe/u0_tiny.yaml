@@ -24,6 +24,7 @@ policy:
   embodiment_id: 0
   action_head_checkpoint: null   # a GR00T-format folder to initialise the DiT from (docs/u0.md)
   state_transform: sincos
+  hidden_state_dims: []      # state dims the policy never reads, e.g. [5..12] (pwm: the last commands)
   normalization:
     observation.state: identity
     action: min_max
@@ -32,8 +33,6 @@ policy:
     name: tiny
     checkpoint: null       # a GR00T-format folder with the backbone weights
     tokenizer: null        # null = the byte tokenizer (no files needed)
-    max_text_tokens: 128   # bytes: the longest USIM instruction is ~100 (tests/test_instruction_fit.py)
-    template_specials: true  # the chat template's special tokens as one id each, as Eagle's tokenizer has them
     tune_vision: true
     tune_lm: true
   sensor_encoder:

@@ -285,5 +285,8 @@ def tiny(**kwargs) -> EagleBackbone:
     Random init has nothing to keep frozen, so the tiny recipes tune everything."""
     kwargs.setdefault("tune_vision", True)
     kwargs.setdefault("tune_lm", True)
-    kwargs.setdefault("max_text_tokens", 48)
+    # Bytes: the longest USIM instruction is ~100 (tests/test_instruction_fit.py); the template's special
+    # tokens one id each, as in Eagle's vocabulary. Checkpoints from before both set 48 / False.
+    kwargs.setdefault("max_text_tokens", 128)
+    kwargs.setdefault("template_specials", True)
     return _make(TINY_VISION, TINY_TEXT, 2, **kwargs)
