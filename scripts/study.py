@@ -41,6 +41,7 @@ PRESETS = ROOT / "recipes" / "study"
 RECIPES = ROOT / "recipes" / "recipe"
 STAGES = ("collect", "train", "offline", "eval", "report")
 SIM_SOURCES = ("usim",)  # the simulator, whose code decides what data and trials are
+MODEL_SOURCES = ("u0", "baselines")  # the models and their training loop
 
 
 class StudyError(RuntimeError):
@@ -118,15 +119,37 @@ def check_eval_modes(cfg: DictConfig) -> None:
         raise StudyError(f"stage config: eval.ensemble_coeff must be a finite number, got {coeff!r}")
 
 
+def _files_digest(paths: list[Path]) -> str:
+    h = hashlib.sha256()
+    for path in paths:
+        h.update(str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path.name).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
 def sim_fingerprint() -> str:
     """Hash of the simulator's source and asset files: data and trials depend on them."""
-    h = hashlib.sha256()
-    for pkg in SIM_SOURCES:
-        for path in sorted((ROOT / pkg).rglob("*")):
-            if path.is_file() and path.suffix in (".py", ".xml", ".json", ".yaml", ".stl", ".obj", ".png"):
-                h.update(str(path.relative_to(ROOT)).encode())
-                h.update(path.read_bytes())
-    return h.hexdigest()[:12]
+    suffixes = (".py", ".xml", ".json", ".yaml", ".stl", ".obj", ".png")
+    files = [p for pkg in SIM_SOURCES for p in sorted((ROOT / pkg).rglob("*")) if p.is_file()]
+    return _files_digest([p for p in files if p.suffix in suffixes])
+
+
+def recipe_chain(model: str) -> list[Path]:
+    """The recipe file and the recipes it inherits from (``defaults:``), nearest first."""
+    chain, name = [], model
+    while name and (RECIPES / f"{name}.yaml").is_file() and RECIPES / f"{name}.yaml" not in chain:
+        chain.append(RECIPES / f"{name}.yaml")
+        parents = [d for d in (OmegaConf.load(chain[-1]).get("defaults") or []) if isinstance(d, str)]
+        name = next((d for d in parents if d != "_self_"), None)
+    return chain
+
+
+def model_fingerprint(model: str) -> str:
+    """Hash of what decides a model's weights besides the data: its recipe chain, the base config and the
+    model and training code (u0/, baselines/, train.py). A changed recipe or model retrains; it never
+    reuses a checkpoint trained by other code."""
+    code = [p for pkg in MODEL_SOURCES for p in sorted((ROOT / pkg).rglob("*.py"))]
+    return _files_digest([*recipe_chain(model), RECIPES.parent / "config.yaml", ROOT / "train.py", *code])
 
 
 def _digest(obj: Any) -> str:
@@ -299,6 +322,7 @@ class Study:
             "batch_size": t.batch_size,
             "overrides": list(t.overrides),
             "per_model": list(t.per_model.get(model, [])),
+            "code": model_fingerprint(model),
         }
         return self.out / "train" / f"{model}-{_digest(key)}"
 

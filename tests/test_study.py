@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import shutil
 import sys
 from pathlib import Path
 
@@ -209,3 +210,21 @@ def test_micro_study_end_to_end_every_cell_from_the_run_files(tmp_path):
         study.StudyError, match=r"stage train/u0_tiny@10 failed \(exit \d+\); its log: .*resume"
     ):
         study.run_study(bad, log=lambda s: None)
+
+
+def test_a_changed_recipe_or_parent_recipe_trains_a_new_model(tmp_path, monkeypatch):
+    recipes = tmp_path / "recipes" / "recipe"
+    shutil.copytree(study.RECIPES, recipes)
+    shutil.copy(study.RECIPES.parent / "config.yaml", recipes.parent / "config.yaml")
+    monkeypatch.setattr(study, "RECIPES", recipes)
+    before = {m: study.model_fingerprint(m) for m in ("u0_tiny", "groot_n15_tiny", "pi05_tiny")}
+    with open(recipes / "u0_tiny.yaml", "a") as f:
+        f.write("\n# an edit\n")
+    after = {m: study.model_fingerprint(m) for m in before}
+    assert after["u0_tiny"] != before["u0_tiny"]
+    assert after["groot_n15_tiny"] != before["groot_n15_tiny"]  # inherits u0_tiny via u0_tiny_no_cap
+    assert after["pi05_tiny"] == before["pi05_tiny"]
+    cfg = study.load_study("micro", [])
+    folder = study.Study(cfg, tmp_path / "out", [], log=lambda s: None).train_dir("u0_tiny")
+    monkeypatch.setattr(study, "RECIPES", study.ROOT / "recipes" / "recipe")
+    assert study.Study(cfg, tmp_path / "out", [], log=lambda s: None).train_dir("u0_tiny") != folder
