@@ -177,3 +177,19 @@ def test_paper_scale_on_meta_device():
     assert 2.4e9 < parts["gemma"] < 2.6e9 and 0.3e9 < parts["action_expert"] < 0.5e9
     assert sum(parts.values()) == total
     assert 3.2e9 < total < 3.6e9  # pi0.5 / pi0: "3.3B"
+
+
+def test_pi05_hidden_state_dims_never_reach_the_prompt():
+    def build(hidden):
+        return tiny_policy("pi05_tiny", [f"policy.hidden_state_dims={hidden}"])
+
+    state = torch.linspace(-0.9, 0.9, 29)[None]
+    other = state.clone()
+    other[0, 5:13] = 0.5
+    batch = {"task": ["go"], "observation.state": state}
+    hidden = build(list(range(5, 13)))
+    assert hidden.prompts(batch) == hidden.prompts({**batch, "observation.state": other})
+    seen = build([])
+    assert seen.prompts(batch) != seen.prompts({**batch, "observation.state": other})
+    with pytest.raises(ValueError, match="hidden_state_dims"):
+        build([40])

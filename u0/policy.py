@@ -18,7 +18,7 @@ from u0 import registry
 from u0.policy_base import BasePolicy
 from u0.processor import STATE_KEY, ObservationProcessor
 from u0.sensors.normalizer import Normalizer
-from u0.sensors.state_transform import pad_to, transform_state, transformed_dim
+from u0.sensors.state_transform import hide_state_dims, pad_to, transform_state, transformed_dim
 from u0.tokenizer import LocalHFTokenizer
 
 TOKENIZER_DIR = "tokenizer"
@@ -86,9 +86,7 @@ class U0Policy(BasePolicy):
         )
         if transformed_dim(config.state_dim, config.state_transform) > config.max_state_dim:
             raise ValueError("transformed state exceeds max_state_dim")
-        bad = [d for d in config.hidden_state_dims if not 0 <= int(d) < config.state_dim]
-        if bad:
-            raise ValueError(f"hidden_state_dims {bad} outside the state's 0..{config.state_dim - 1}")
+        hide_state_dims(torch.zeros(config.state_dim), config.hidden_state_dims, config.state_dim)  # checks
         name, opts = _split(config.sensor_encoder, "sensor_encoder")
         self.state_encoder = registry.build(
             "sensor_encoder",
@@ -128,9 +126,7 @@ class U0Policy(BasePolicy):
         context = self.action_expert.encode_context(out.features, out.mask)
         state = torch.as_tensor(batch[STATE_KEY], device=device).float()
         state = self.normalizer.normalize(STATE_KEY, state)
-        if self.config.hidden_state_dims:
-            state = state.clone()
-            state[..., list(self.config.hidden_state_dims)] = 0.0
+        state = hide_state_dims(state, self.config.hidden_state_dims, self.config.state_dim)
         state = transform_state(state, self.config.state_transform)
         state, _ = pad_to(state, self.config.max_state_dim)
         cat_ids = self._embodiment(state.shape[0], device)

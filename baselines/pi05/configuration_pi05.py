@@ -90,6 +90,7 @@ class Pi05Config:
     max_action_dim: int = 32  # openpi/lerobot pad actions to 32 (the release's action_in_proj is 32 -> 1024)
     state_dim: int = 29
     n_state_bins: int = 256
+    hidden_state_dims: list[int] = field(default_factory=list)  # never written into the prompt (U0's)
     prompt: str = "Task: {task}, State: {state};\nAction: "
     time_beta_alpha: float = 1.5  # tau ~ Beta(1.5, 1) * 0.999 + 0.001 (openpi)
     time_beta_beta: float = 1.0

@@ -50,6 +50,7 @@ from u0.backbones.base import Backbone, BackboneOutput
 from u0.policy_base import BasePolicy
 from u0.processor import STATE_KEY, camera_slots, prepare_images
 from u0.sensors.normalizer import Normalizer
+from u0.sensors.state_transform import hide_state_dims
 from u0.tokenizer import make_tokenizer
 from u0.weights import Ignore, match_state, read_safetensors_folder, rename
 
@@ -393,6 +394,7 @@ class Pi05Policy(BasePolicy):
 
     def __init__(self, config: Pi05Config, normalizer: Normalizer):
         super().__init__(config, normalizer)
+        hide_state_dims(torch.zeros(config.state_dim), config.hidden_state_dims, config.state_dim)  # checks
         name, opts = split_part(config.backbone, "backbone")
         self.vlm: PaliGemmaBackbone = registry.build("backbone", name, **opts)
         name, opts = split_part(config.action_expert, "action_expert")
@@ -424,9 +426,9 @@ class Pi05Policy(BasePolicy):
     # --- prefix -----------------------------------------------------------------------------------
     def prompts(self, batch: Mapping[str, Any]) -> list[str]:
         state = torch.as_tensor(batch[STATE_KEY]).float()
-        bins = discretize_state(
-            self.normalizer.normalize(STATE_KEY, state.to(self.device)), self.config.n_state_bins
-        )
+        state = self.normalizer.normalize(STATE_KEY, state.to(self.device))
+        state = hide_state_dims(state, self.config.hidden_state_dims, self.config.state_dim)
+        bins = discretize_state(state, self.config.n_state_bins)
         tasks = batch["task"]
         tasks = [tasks] if isinstance(tasks, str) else list(tasks)
         return build_prompts(tasks, bins.cpu(), self.config.prompt)

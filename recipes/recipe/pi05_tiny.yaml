@@ -25,6 +25,7 @@ policy:
   max_action_dim: 32
   state_dim: 29
   n_state_bins: 256
+  hidden_state_dims: []      # never written into the prompt, e.g. [5..12] (pwm: the last commands)
   normalization:
     observation.state: q01_q99
     action: q01_q99
