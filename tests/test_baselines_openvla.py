@@ -77,7 +77,9 @@ def test_sequence_is_bos_then_patches_then_prompt_without_specials(tiny):
     assert mask[:, : 1 + patches].all()
     from baselines.openvla.processor_openvla import build_prompts, tokenize_prompts
 
-    ids, m = tokenize_prompts(tiny.vlm.tokenizer, build_prompts(batch["task"], tiny.config.prompt), 64)
+    ids, m = tokenize_prompts(
+        tiny.vlm.tokenizer, build_prompts(batch["task"], tiny.config.prompt), tiny.vlm.max_text_tokens
+    )
     real = ids[m]
     assert not (real == tiny.vlm.bos_id).any() and not (real == tiny.vlm.tokenizer.eos_id).any()
     assert prefix.shape[1] == 1 + patches + ids.shape[1]

@@ -184,8 +184,10 @@ def test_openvla_recipe_is_lora_rank_32_and_the_full_fine_tune_a_variant():
 def test_eagle_prompt_is_groots_chat_template_with_image_context_tokens():
     """GR00T's processor: Eagle's chat template (system turn, user turn with one ``<image i><img>`` +
     256 x ``<IMG_CONTEXT>`` + ``</img>`` per camera before the instruction, generation prompt), left
-    padding. Tiny: the byte tokenizer spells the same text, 16 context ids per 64 px image."""
+    padding. Tiny: the byte tokenizer spells the same text (each template special one id, as in Eagle's
+    vocabulary), 16 context ids per 64 px image."""
     from u0 import registry
+    from u0.backbones.eagle import TEMPLATE_SPECIALS
     from u0.tokenizer import ByteTokenizer
 
     bb = registry.build("backbone", "tiny")
@@ -194,7 +196,8 @@ def test_eagle_prompt_is_groots_chat_template_with_image_context_tokens():
     assert ctx == ByteTokenizer.vocab_size and (ids == ctx).sum(1).tolist() == [32, 32]
     assert not mask[1, 0] and mask[:, -1].all()  # left padding
     row = ids[0][mask[0]].tolist()
-    text = bytes(i - 3 if i != ctx else ord("#") for i in row).decode()
+    special = {ByteTokenizer.offset + 0xF8 + k: t for k, t in enumerate(TEMPLATE_SPECIALS)}
+    text = "".join(special.get(i) or ("#" if i == ctx else chr(i - 3)) for i in row)
     expected = (
         "<|im_start|>system\nYou are a helpful assistant.<|im_end|>\n<|im_start|>user\n"
         + "".join(f"<image {i}><img>" + "#" * 16 + "</img>" for i in (1, 2))
