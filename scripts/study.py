@@ -24,6 +24,7 @@ import hashlib
 import json
 import math
 import os
+import resource
 import shlex
 import shutil
 import subprocess
@@ -216,12 +217,21 @@ class Study:
     def done(self, stage: str) -> bool:
         return bool(self.records().get(stage, {}).get("done"))
 
-    def _record(self, stage: str, seconds: float, load: tuple[float, float], done: bool, cmd: str) -> None:
+    def _record(
+        self, stage: str, seconds: float, load: tuple[float, float], done: bool, cmd: str, cpu: float = 0.0
+    ) -> None:
         recs = self.records()
         rec = recs.setdefault(stage, {"seconds": 0.0, "sessions": []})
         rec["seconds"] += seconds
+        rec["cpu_s"] = round(rec.get("cpu_s", 0.0) + cpu, 1)
         rec["sessions"].append(
-            {"seconds": round(seconds, 1), "load_start": load[0], "load_end": load[1], "command": cmd}
+            {
+                "seconds": round(seconds, 1),
+                "cpu_s": round(cpu, 1),  # user + system of the command and its workers: load-independent
+                "load_start": load[0],
+                "load_end": load[1],
+                "command": cmd,
+            }
         )
         rec["done"] = done
         rec["finished"] = datetime.now(UTC).isoformat(timespec="seconds") if done else None
@@ -253,7 +263,7 @@ class Study:
         text = " ".join(shlex.quote(c) for c in [Path(sys.executable).name, *args])
         self.log(f"\n=== {stage}: {text}")
         logfile = self.dir / "logs" / f"{stage.replace('/', '_')}.log"
-        load0, t0 = os.getloadavg()[0], time.perf_counter()
+        load0, t0, cpu0 = os.getloadavg()[0], time.perf_counter(), _children_cpu()
         with open(logfile, "a") as fh:
             fh.write(f"\n$ {text}\n")
             fh.flush()
@@ -266,15 +276,15 @@ class Study:
                     sys.stdout.write(line.decode(errors="replace"))
                     sys.stdout.flush()
             rc = proc.wait()
-        seconds = time.perf_counter() - t0
+        seconds, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
         if rc != 0:
-            self._record(stage, seconds, (load0, os.getloadavg()[0]), False, text)
+            self._record(stage, seconds, (load0, os.getloadavg()[0]), False, text, cpu)
             raise StudyError(
                 f"stage {stage} failed (exit {rc}); its log: {logfile}. Fix the cause and resume with "
                 f"`{self.resume_hint()}` (finished stages are skipped, this one continues where it stopped)"
             )
-        self._record(stage, seconds, (load0, os.getloadavg()[0]), done, text)
-        self.log(f"=== {stage} done in {seconds:.0f} s")
+        self._record(stage, seconds, (load0, os.getloadavg()[0]), done, text, cpu)
+        self.log(f"=== {stage} done in {seconds:.0f} s ({cpu:.0f} s CPU)")
 
     # stages ------------------------------------------------------------------------------------------
     def collect(self) -> None:
@@ -447,6 +457,12 @@ class Study:
             tag = f"@{step}"
             self.offline(model, self.budget_policy(model, step), tag)
             self.evaluate(model, self.budget_policy(model, step), tag, trials=int(self.cfg.budget.trials))
+
+
+def _children_cpu() -> float:
+    """User + system seconds of this process's finished children (and theirs, once reaped)."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
 
 
 def _write_json(path: Path, obj: Any, sort_keys: bool = True) -> None:

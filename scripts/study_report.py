@@ -287,12 +287,15 @@ def _machine() -> str:
 
 
 def stage_table(study) -> list[str]:
-    lines = ["| stage | time | load (1-min avg) at start → end of each session | done |", "|---|---|---|---|"]
+    lines = [
+        "| stage | time | CPU time | load (1-min avg) at start → end of each session | done |",
+        "|---|---|---|---|---|",
+    ]
     for stage, rec in study.records().items():
         loads = ", ".join(f"{s['load_start']:.1f}→{s['load_end']:.1f}" for s in rec["sessions"])
-        lines.append(
-            f"| {stage} | {rec['seconds'] / 60:.1f} min | {loads} | {'yes' if rec['done'] else 'no'} |"
-        )
+        cpu = f"{rec['cpu_s'] / 60:.1f} min" if "cpu_s" in rec else "--"  # not recorded before
+        done = "yes" if rec["done"] else "no"
+        lines.append(f"| {stage} | {rec['seconds'] / 60:.1f} min | {cpu} | {loads} | {done} |")
     return lines
 
 

@@ -159,14 +159,16 @@ def check_checkpoint(path: str | Path) -> None:
         raise ConfigError(f"{config} is not a checkpoint config ({type(err).__name__}: {err})") from None
     try:
         from u0 import registry
-
-        known = registry.available("policy")
     except ImportError:
-        known = None
-    if known is not None and family not in known:
-        raise ConfigError(
-            f"{folder} holds a {family!r} checkpoint; registered policy families: {', '.join(known)}"
-        )
+        registry = None
+    if registry is not None:
+        try:  # get(), not available(): a built-in family must not pay for importing every plug-in
+            registry.get("policy", str(family))
+        except KeyError:
+            known = registry.available("policy")
+            raise ConfigError(
+                f"{folder} holds a {family!r} checkpoint; registered policy families: {', '.join(known)}"
+            ) from None
     weights = sorted(folder.glob("*.safetensors"))
     if not weights:
         raise ConfigError(f"{folder} has no *.safetensors weights")

@@ -19,7 +19,7 @@ import study  # noqa: E402
 import study_paper  # noqa: E402
 from study_report import newcombe_difference  # noqa: E402
 
-MODELS = ["u0_tiny", "u0_tiny_no_cap"]
+TASKS = {"GotoChargeStation", "FollowBoat"}  # the micro presets' two tasks
 
 
 def _wilson(s: int, n: int) -> tuple[float, float]:
@@ -116,99 +116,177 @@ def test_newcombe_interval_matches_the_published_example():
     assert (round(d, 4), round(lo, 4), round(hi, 4)) == (0.2, 0.0524, 0.3339)
 
 
-@pytest.mark.slow
-def test_micro_study_end_to_end_every_cell_from_the_run_files(tmp_path):
-    args = ["preset=micro", f"out={tmp_path}", f"docs={tmp_path / 'docs'}", f"models=[{','.join(MODELS)}]"]
-    run = study.run_study(args, log=lambda s: None)
-    docs = tmp_path / "docs"
+def _pm(values: list[float], unit: str = "") -> str:
+    """mean ± population std, as the paper's tables print it ("--" for no value)."""
+    if not values:
+        return "--"
+    mean = sum(values) / len(values)
+    std = math.sqrt(sum((x - mean) ** 2 for x in values) / len(values))
+    return f"{mean:.2f} ± {std:.2f}{unit}"
+
+
+def _sr(trials: list[dict], counts: bool = False, ci: bool = True) -> str:
+    if not trials:
+        return "--"
+    s, n = sum(bool(t["success"]) for t in trials), len(trials)
+    lo, hi = _wilson(s, n)
+    return (
+        f"{100 * s / n:.1f}%"
+        + (f" ({s}/{n})" if counts else "")
+        + (f" [{100 * lo:.1f}, {100 * hi:.1f}]" if ci else "")
+    )
+
+
+def _second(category: str, trials: list[dict]) -> str:
+    """The paper's second column per category, from the trial records alone."""
+    if not trials:
+        return "--"
+    won = [t for t in trials if t["success"]]
+    if category == "navigation":
+        return _pm([t["path_efficiency"] for t in won])
+    if category == "grasping":
+        return f"{sum(t['duration_s'] for t in won) / len(won):.1f} s" if won else "--"
+    if category == "transport":
+        return f"{100 * sum(bool(t['stage_success'] or t['success']) for t in trials) / len(trials):.1f}%"
+    return _pm([t["mean_target_distance"] for t in won], " m")
+
+
+def _cells(line: str) -> list[str]:
+    return [c.strip() for c in line.split("|")[1:-1]]
+
+
+def _section(readme: str, title: str) -> list[str]:
+    """The lines of one ``## title`` section of the report."""
+    start = readme.index(f"## {title}")
+    end = readme.find("\n## ", start + 1)
+    return readme[start : end if end > 0 else None].splitlines()
+
+
+def _trials(run: Path, name: str) -> list[dict]:
+    return [json.loads(x) for x in (run / "eval" / name / "trials.jsonl").read_text().splitlines()]
+
+
+def check_every_cell(run: Path, docs: Path, preset: str, models: list[str], steps: int, batch: int) -> None:
+    """Recompute every cell of the study's tables and summary.json from the run's raw files."""
     summary = json.loads((docs / "summary.json").read_text())
     readme = (docs / "README.md").read_text()
     assert (docs / "sr_per_task.png").stat().st_size > 1000 and (docs / "budget.png").stat().st_size > 1000
-    assert summary["preset"] == "micro" and set(summary["models"]) == set(MODELS)
-
-    rows: dict[str, str] = {}  # the first table with bold model rows is the online table
-    for line in readme.splitlines():
-        if line.startswith("| **"):
-            rows.setdefault(line.split("|")[1].strip(), line)
-    for model in MODELS:
-        trials = [json.loads(x) for x in (run / "eval" / model / "trials.jsonl").read_text().splitlines()]
-        assert {t["task_id"] for t in trials} == {"GotoChargeStation", "FollowBoat"} and len(trials) == 2
-        assert {t["mode"] for t in trials} == {"chunk"}
+    assert summary["preset"] == preset and list(summary["models"]) == models
+    online = {_cells(r)[0]: _cells(r) for r in _section(readme, "Online evaluation") if r.startswith("| **")}
+    offline = {_cells(r)[0]: _cells(r) for r in _section(readme, "Offline APE") if r.startswith("| **")}
+    speed = {_cells(r)[0]: _cells(r) for r in _section(readme, "Control loops") if r.startswith("| ")}
+    per_task = [r for r in _section(readme, "Per task") if r.startswith("| ") and not r.startswith("| Task")]
+    per_task = {_cells(r)[0]: _cells(r) for r in per_task if not r.startswith("|---")}
+    assert set(per_task) == TASKS
+    order = ("navigation", "grasping", "transport", "tracking")
+    for k, model in enumerate(models):
+        trials = _trials(run, model)
+        assert {t["task_id"] for t in trials} == TASKS and len(trials) == len(TASKS)
         entry = summary["models"][model]
-        for group in ("overall", "navigation", "grasping", "transport", "tracking"):
+        for group in ("overall", *order):
             mine = [t for t in trials if group == "overall" or t["category"] == group]
             s = sum(bool(t["success"]) for t in mine)
             assert entry[group]["success"] == s and entry[group]["n"] == len(mine)
-            if mine:
-                assert entry[group]["ci95"] == pytest.approx(list(_wilson(s, len(mine))))
-            else:
-                assert entry[group]["ci95"] == [0.0, 1.0]
-        offline = json.loads((run / "offline" / model / "offline.json").read_text())
-        assert entry["ape"]["overall"] == pytest.approx(offline["overall"]["ape"])
+            want = list(_wilson(s, len(mine))) if mine else [0.0, 1.0]
+            assert entry[group]["ci95"] == pytest.approx(want)
 
-        # the online-table row: SR [CI] per category, MTD for tracking, overall (s/n) [CI]
-        cells = [c.strip() for c in rows[f"**{model}**"].split("|")[1:-1]]
+        # online-table row: SR [CI] and the second metric per category, overall (s/n) [CI]
+        cells = online[f"**{model}**"]
         assert cells[1] == "this study"
-        nav = [t for t in trials if t["category"] == "navigation"]
-        s = sum(t["success"] for t in nav)
-        lo, hi = _wilson(s, len(nav))
-        assert cells[2] == f"{100 * s / len(nav):.1f}% [{100 * lo:.1f}, {100 * hi:.1f}]"
-        assert cells[4] == cells[5] == cells[6] == cells[7] == "--"  # no grasping/transport trial ran
-        # MTD: the paper's, over successful tracking trials ("--" when none succeeded)
-        track = [t["mean_target_distance"] for t in trials if t["category"] == "tracking" and t["success"]]
-        if track:
-            mean = sum(track) / len(track)
-            std = math.sqrt(sum((x - mean) ** 2 for x in track) / len(track))
-            assert cells[9] == f"{mean:.2f} ± {std:.2f} m"
-        else:
-            assert cells[9] == "--"
-        s = sum(t["success"] for t in trials)
-        lo, hi = _wilson(s, len(trials))
-        assert (
-            cells[10] == f"{100 * s / len(trials):.1f}% ({s}/{len(trials)}) [{100 * lo:.1f}, {100 * hi:.1f}]"
+        for j, cat in enumerate(order):
+            mine = [t for t in trials if t["category"] == cat]
+            assert cells[2 + 2 * j] == _sr(mine) and cells[3 + 2 * j] == _second(cat, mine), (model, cat)
+        assert cells[10] == _sr(trials, counts=True)
+
+        # per-task table: "SR (s/n) · second metric" per model, after the two paper columns
+        for t in trials:
+            assert (
+                per_task[t["task_id"]][3 + k]
+                == f"{_sr([t], counts=True, ci=False)} · {_second(t['category'], [t])}"
+            )
+
+        # offline table: category APEs, overall, test frames; summary.json's APE
+        raw = run / "offline" / model / "offline.json"
+        if raw.exists():
+            o = json.loads(raw.read_text())
+            assert entry["ape"]["overall"] == pytest.approx(o["overall"]["ape"])
+            for col, cat in enumerate(order, start=2):
+                want = o["by_category"].get(cat)
+                assert offline[f"**{model}**"][col] == (f"{want['ape']:.4f}" if want else "--")
+            assert offline[f"**{model}**"][6:] == [f"{o['overall']['ape']:.4f}", str(o["frames"])]
+
+        # control loop and speed: modes, inference ms, trials/h from the trials; loss from metrics.jsonl
+        row = speed[model]
+        assert row[1] == ", ".join(sorted({t["mode"] for t in trials}))
+        assert row[4] == f"{sum(t['infer_ms_mean'] for t in trials) / len(trials):.1f}"
+        assert row[5] == f"{3600 * len(trials) / sum(t['wall_s'] for t in trials):.0f}"
+
+    # the CAP ablation rows recomputed from both logs
+    cap = _section(readme, "CAP ablation")
+    a, b = _trials(run, "u0_tiny"), _trials(run, "u0_tiny_no_cap")
+    for group in ("overall", *order):
+        ma = [t for t in a if group == "overall" or t["category"] == group]
+        mb = [t for t in b if group == "overall" or t["category"] == group]
+        rows = [r for r in cap if r.startswith(f"| {group} |")]
+        if not ma:
+            assert not rows
+            continue
+        (sa, na), (sb, nb) = (
+            (sum(t["success"] for t in ma), len(ma)),
+            (sum(t["success"] for t in mb), len(mb)),
         )
-        # offline-table row: category APEs and overall, and the frame count
-        ape_row = [r for r in readme.splitlines() if r.startswith(f"| **{model}** | this study | ")][-1]
-        ape_cells = [c.strip() for c in ape_row.split("|")[1:-1]]
-        for col, cat in zip((2, 3, 4, 5), ("navigation", "grasping", "transport", "tracking")):
-            want = offline["by_category"].get(cat)
-            assert ape_cells[col] == (f"{want['ape']:.4f}" if want else "--")
-        assert ape_cells[6] == f"{offline['overall']['ape']:.4f}" and ape_cells[7] == str(offline["frames"])
+        d, lo, hi = newcombe_difference(sa, na, sb, nb)
+        want = f"| {group} | {sa}/{na} | {sb}/{nb} | {100 * d:+.1f} pts [{100 * lo:+.1f}, {100 * hi:+.1f}] |"
+        assert len(rows) == 1 and rows[0].startswith(want)
 
-    # the CAP ablation row recomputed from both logs
-    def counts(model):
-        trials = [json.loads(x) for x in (run / "eval" / model / "trials.jsonl").read_text().splitlines()]
-        return sum(t["success"] for t in trials), len(trials)
-
-    (sa, na), (sb, nb) = counts("u0_tiny"), counts("u0_tiny_no_cap")
-    d, lo, hi = newcombe_difference(sa, na, sb, nb)
-    assert (
-        f"| overall | {sa}/{na} | {sb}/{nb} | {100 * d:+.1f} pts [{100 * lo:+.1f}, {100 * hi:+.1f}]" in readme
-    )
-
-    # the budget table: one row per point, APE from that point's own offline.json
-    budget = re.findall(r"^\| (\d+) \| (\d+) \| ([0-9.]+) \|", readme, flags=re.M)
-    assert [int(b[0]) for b in budget] == [10, 20]
-    for step, samples, ape in budget:
-        tag = "" if step == "20" else f"@{step}"
+    # the budget table: one row per point, APE and SR from that point's own files
+    budget = re.findall(r"^\| (\d+) \| (\d+) \| ([0-9.]+) \| (.*) \|$", readme, flags=re.M)
+    assert [int(r[0]) for r in budget] == steps
+    for step, samples, ape, sr in budget:
+        tag = "" if int(step) == steps[-1] else f"@{step}"
         want = json.loads((run / "offline" / f"u0_tiny{tag}" / "offline.json").read_text())["overall"]["ape"]
-        assert ape == f"{want:.4f}" and int(samples) == int(step) * 4
-    snaps = list(tmp_path.glob("train/u0_tiny-*/budget/step_000010/pretrained_model/model.safetensors"))
-    assert len(snaps) == 1
+        assert ape == f"{want:.4f}" and int(samples) == int(step) * batch
+        assert sr == _sr(_trials(run, f"u0_tiny{tag}"), counts=True)
+
+
+def test_micro_study_end_to_end_every_cell_from_the_run_files(tmp_path):
+    """The fast end-to-end test (``make test``): collect -> train -> APE -> closed loop -> report."""
+    args = ["preset=micro", f"out={tmp_path}", f"docs={tmp_path / 'docs'}"]
+    run = study.run_study(args, log=lambda s: None)
+    models = list(study.load_study("micro", []).models)
+    assert models == ["u0_tiny", "u0_tiny_no_cap"]
+    check_every_cell(run, tmp_path / "docs", "micro", models, steps=[20], batch=4)
+    assert {t["mode"] for m in models for t in _trials(run, m)} == {"chunk"}  # U0's paper control loop
+    stages = json.loads((run / "stages.json").read_text())
+    assert all(rec["done"] and rec["cpu_s"] > 0 for rec in stages.values())
 
     # a second run skips every finished stage (no new session recorded)
-    before = json.loads((run / "stages.json").read_text())
     assert study.run_study(args, log=lambda s: None) == run
     after = json.loads((run / "stages.json").read_text())
     assert {k: len(v["sessions"]) for k, v in after.items()} == {
-        k: len(v["sessions"]) for k, v in before.items()
+        k: len(v["sessions"]) for k, v in stages.items()
     }
 
     # a failing stage names itself, its log and the command that resumes
+    bad = [*args, "models=[u0_tiny]", "train.steps=21", "train.overrides=[train.lr=fast]"]
+    with pytest.raises(study.StudyError, match=r"stage train/u0_tiny failed \(exit \d+\); its log: .*resume"):
+        study.run_study(bad, log=lambda s: None)
+
+
+@pytest.mark.slow
+def test_micro_all_study_every_model_and_a_budget_point(tmp_path):
+    """Every study model of the cpu preset at micro scale, with u0_tiny's mid-budget snapshot."""
+    models = list(study.load_study("micro_all", []).models)
+    assert models == list(study.load_study("cpu", []).models)  # the slow test follows the study's list
+    args = ["preset=micro_all", f"out={tmp_path}", f"docs={tmp_path / 'docs'}"]
+    run = study.run_study(args, log=lambda s: None)
+    check_every_cell(run, tmp_path / "docs", "micro_all", models, steps=[10, 20], batch=4)
+    snaps = list(tmp_path.glob("train/u0_tiny-*/budget/step_000010/pretrained_model/model.safetensors"))
+    assert len(snaps) == 1
+
+    # a failing budget-point stage names itself too
     bad = [*args[:3], "models=[u0_tiny]", "train.steps=21", "train.overrides=[train.lr=fast]"]
-    with pytest.raises(
-        study.StudyError, match=r"stage train/u0_tiny@10 failed \(exit \d+\); its log: .*resume"
-    ):
+    with pytest.raises(study.StudyError, match=r"stage train/u0_tiny@10 failed \(exit \d+\); its log"):
         study.run_study(bad, log=lambda s: None)
 
 

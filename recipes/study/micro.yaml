@@ -1,5 +1,9 @@
-# The study at test scale: 2 tasks, 2 short episodes each, 20 training steps, 1 trial per task, trials
-# capped at 30 control steps. Proves the chain and the tables, not the models (tests/test_study.py).
+# The study at test scale (the fast end-to-end test, tests/test_study.py): 2 tasks, 2 two-second episodes
+# each, 20 training steps, 1 trial per task capped at 30 control steps, and the two models the CAP
+# ablation compares, so every table has cells. Proves the chain and the tables, not the models. Its cost
+# is the subprocesses' start-up (importing torch/transformers/diffusers), not their work: one budget point
+# (the final model) and two models keep it to 7 commands. All study models and an intermediate budget
+# point at this scale: micro_all.yaml.
 defaults: cpu
 name: micro
 image_size: 32
@@ -7,16 +11,17 @@ collect:
   preset: usim_mini
   tasks: [GotoChargeStation, FollowBoat]
   episodes: 2
-  max_duration_s: 4.0
+  max_duration_s: 2.0
   test_fraction: 0.5
+models: [u0_tiny, u0_tiny_no_cap]
 train:
   steps: 20
   batch_size: 4
 budget:
-  fractions: [0.5, 1.0]
+  fractions: [1.0]
   trials: 1
 offline:
-  frame_stride: 8
+  frame_stride: 4
   max_frames: 16
 eval:
   tasks: GotoChargeStation,FollowBoat
