@@ -40,7 +40,12 @@ from omegaconf.errors import OmegaConfBaseException
 ROOT = Path(__file__).resolve().parents[1]
 PRESETS = ROOT / "recipes" / "study"
 RECIPES = ROOT / "recipes" / "recipe"
+LEROBOT_MODELS = ROOT / "recipes" / "lerobot"  # study rows trained by lerobot-train (e.g. lerobot_act)
 STAGES = ("collect", "train", "offline", "eval", "report")
+LEROBOT_APE_NA = (
+    "sim_eval.offline scores u0-family checkpoints only (it needs the policy's u0 normaliser and dataset "
+    "features); lerobot rows are scored in closed loop"
+)
 SIM_SOURCES = ("usim",)  # the simulator, whose code decides what data and trials are
 MODEL_SOURCES = ("u0", "baselines")  # the models and their training loop
 
@@ -58,6 +63,31 @@ def available_presets() -> list[str]:
 
 def available_recipes() -> list[str]:
     return sorted(p.stem for p in RECIPES.glob("*.yaml"))
+
+
+def available_lerobot() -> list[str]:
+    return sorted(p.stem for p in LEROBOT_MODELS.glob("*.yaml"))
+
+
+def available_models() -> list[str]:
+    """What ``models:`` may name: the project's recipes and the lerobot rows (recipes/lerobot/)."""
+    return sorted({*available_recipes(), *available_lerobot()})
+
+
+def is_lerobot(model: str) -> bool:
+    return (LEROBOT_MODELS / f"{model}.yaml").is_file() and not (RECIPES / f"{model}.yaml").is_file()
+
+
+def lerobot_spec(model: str) -> dict[str, Any]:
+    """``recipes/lerobot/<model>.yaml``: ``policy_type`` and the lerobot-train ``args`` of that row."""
+    spec = OmegaConf.to_container(OmegaConf.load(LEROBOT_MODELS / f"{model}.yaml"), resolve=True)
+    if not isinstance(spec, dict) or not isinstance(spec.get("policy_type"), str):
+        raise StudyError(f"stage config: recipes/lerobot/{model}.yaml needs a policy_type (e.g. act)")
+    args = spec.get("args") or []
+    bad = [a for a in args if not str(a).startswith("--")]
+    if bad:
+        raise StudyError(f"stage config: recipes/lerobot/{model}.yaml args must be --key=value, got {bad}")
+    return {"policy_type": spec["policy_type"], "args": [str(a) for a in args]}
 
 
 def _load_yaml(name: str, seen: tuple[str, ...] = ()) -> DictConfig:
@@ -85,13 +115,38 @@ def load_study(preset: str, overrides: list[str]) -> DictConfig:
     except OmegaConfBaseException as err:
         keys = sorted(OmegaConf.to_container(cfg))
         raise StudyError(f"stage config: {str(err).splitlines()[0]}; top-level keys: {keys}") from None
-    unknown = [m for m in cfg.models if m not in available_recipes()]
+    unknown = [m for m in cfg.models if m not in available_models()]
     if unknown:
-        raise StudyError(f"stage config: unknown recipe(s) {unknown} in models; valid: {available_recipes()}")
+        raise StudyError(
+            f"stage config: unknown recipe(s) {unknown} in models; valid: {available_recipes()} "
+            f"(recipes/recipe/) and lerobot rows {available_lerobot()} (recipes/lerobot/)"
+        )
+    if len(set(cfg.models)) != len(cfg.models):
+        raise StudyError(f"stage config: models lists a model twice: {list(cfg.models)}")
     if cfg.budget.model is not None and cfg.budget.model not in cfg.models:
         raise StudyError(
             f"stage config: budget.model={cfg.budget.model!r} is not in models {list(cfg.models)}"
         )
+    if cfg.budget.model is not None and is_lerobot(cfg.budget.model):
+        raise StudyError(
+            f"stage config: budget.model={cfg.budget.model!r} is a lerobot row; the budget curve needs a "
+            "train.py recipe (its stop/resume snapshots)"
+        )
+    lerobot_eval = [m for m in cfg.eval.execute_steps if is_lerobot(m)]
+    if lerobot_eval:
+        raise StudyError(
+            f"stage config: eval.execute_steps names lerobot row(s) {lerobot_eval}: lerobot policies play "
+            "their own n_action_steps (set --policy.n_action_steps in train.per_model or recipes/lerobot/)"
+        )
+    for model in cfg.models:
+        if is_lerobot(model):
+            lerobot_spec(model)  # a broken spec fails here, before any stage
+            bad = [a for a in cfg.train.per_model.get(model, []) if not str(a).startswith("--")]
+            if bad:
+                raise StudyError(
+                    f"stage config: train.per_model.{model} takes lerobot-train options (--key=value), "
+                    f"got {bad}"
+                )
     for section in ("train.per_model", "eval.execute_steps", "eval.mode"):
         bad = [m for m in OmegaConf.select(cfg, section) if m not in cfg.models]
         if bad:
@@ -167,7 +222,11 @@ def identity(cfg: DictConfig, sim: str) -> dict[str, Any]:
         ev.pop("mode", None)
     if "ensemble" not in (ev.get("mode") or {}).values():
         ev.pop("ensemble_coeff", None)
-    return {"study": plain, "sim": sim}
+    ident = {"study": plain, "sim": sim}
+    lerobot = {m: lerobot_spec(m) for m in cfg.models if is_lerobot(m)}
+    if lerobot:  # a lerobot row's training options are part of what the study is (only when present,
+        ident["lerobot"] = lerobot  # so studies without one keep their folder)
+    return ident
 
 
 def data_identity(cfg: DictConfig, sim: str) -> dict[str, Any]:
@@ -253,10 +312,15 @@ class Study:
         env.setdefault("WANDB_MODE", "offline")
         env.setdefault("HF_HUB_OFFLINE", "1")
         env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
-        if stage.startswith(("eval/", "offline/")) and self.cfg.run.eval_threads:
+        threads = 0
+        if stage.startswith(("eval/", "offline/")):
             # one in-process policy on shared cores: torch's all-core default oversubscribes them
+            threads = int(self.cfg.run.eval_threads)
+        elif stage.startswith("train/") and is_lerobot(stage.split("/", 1)[1].split("@", 1)[0]):
+            threads = int(self.cfg.run.train_threads)  # lerobot-train has no thread option of its own
+        if threads:
             for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-                env[var] = str(int(self.cfg.run.eval_threads))
+                env[var] = str(threads)
         cmd = [sys.executable, *args]
         if self.cfg.run.nice:
             cmd = ["nice", "-n", str(int(self.cfg.run.nice)), *cmd]
@@ -334,10 +398,25 @@ class Study:
             "per_model": list(t.per_model.get(model, [])),
             "code": model_fingerprint(model),
         }
+        if is_lerobot(model):  # train.overrides are train.py keys: they do not reach lerobot-train
+            key["overrides"] = []
+            key["lerobot"] = lerobot_spec(model)
         return self.out / "train" / f"{model}-{_digest(key)}"
 
+    def lerobot_run(self, model: str) -> Path:
+        """lerobot-train's own output_dir (it refuses an existing one unless resuming)."""
+        return self.train_dir(model) / "lerobot"
+
     def policy_dir(self, model: str) -> Path:
+        if is_lerobot(model):  # the final step's checkpoint, not `last` (that one may be mid-training)
+            steps = int(self.cfg.train.steps)
+            step_id = f"{steps:0{max(6, len(str(steps)))}d}"  # lerobot's get_step_identifier
+            return self.lerobot_run(model) / "checkpoints" / step_id / "pretrained_model"
         return self.train_dir(model) / "pretrained_model"
+
+    def policy_spec(self, model: str, policy: Path) -> str:
+        """What sim_eval's ``policy=`` takes for this model's folder."""
+        return f"lerobot:{policy}" if is_lerobot(model) else str(policy)
 
     def budget_points(self) -> list[int]:
         steps = int(self.cfg.train.steps)
@@ -376,9 +455,50 @@ class Study:
             args.append("resume=true")
         return args
 
+    def _lerobot_train_args(self, model: str) -> list[str]:
+        """``lerobot-train`` on the study's train split, with its steps, batch size and seed; a run with a
+        checkpoint resumes from its last one (``--resume`` reads the rest from that checkpoint's config)."""
+        run = self.lerobot_run(model)
+        last = run / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+        if last.exists():
+            return ["-m", "lerobot.scripts.lerobot_train", "--resume=true", f"--config_path={last}"]
+        if run.exists():  # started but never checkpointed: lerobot-train refuses an existing output_dir
+            shutil.rmtree(run)
+        from lerobot_env_usim.split import split_episodes
+
+        t, spec = self.cfg.train, lerobot_spec(model)
+        steps = int(t.steps)
+        return [
+            "-m",
+            "lerobot.scripts.lerobot_train",
+            "--dataset.repo_id=local/usim",  # only a name: the data is read from --dataset.root
+            f"--dataset.root={self.data}",
+            "--dataset.episodes=[" + ",".join(map(str, split_episodes(self.data, "train"))) + "]",
+            f"--policy.type={spec['policy_type']}",
+            "--policy.device=cpu",
+            "--policy.push_to_hub=false",
+            "--wandb.enable=false",
+            "--num_workers=0",
+            f"--steps={steps}",
+            f"--batch_size={int(t.batch_size)}",
+            f"--seed={int(self.cfg.seed)}",
+            f"--save_freq={max(1, min(500, steps // 4))}",
+            f"--log_freq={max(1, min(200, steps // 4))}",
+            f"--output_dir={run}",
+            *spec["args"],
+            *[str(a) for a in t.per_model.get(model, [])],
+        ]
+
     def train(self, model: str) -> None:
         stage = f"train/{model}"
         self._require_data(stage)
+        if is_lerobot(model):
+            if (self.policy_dir(model) / "model.safetensors").exists():
+                self.log(f"=== {stage}: {self.policy_dir(model)} exists, skipped")
+                self._adopt_train_records(model, stage)
+                return
+            self.run(stage, self._lerobot_train_args(model))
+            return
         if model == self.cfg.budget.model:
             for step in [p for p in self.budget_points() if p < int(self.cfg.train.steps)]:
                 snap = self.budget_policy(model, step)
@@ -396,14 +516,17 @@ class Study:
                 os.replace(snap.with_name(".tmp"), snap)
         if (self.policy_dir(model) / "model.safetensors").exists():
             self.log(f"=== {stage}: {self.policy_dir(model)} exists, skipped")
-            if not self.done(stage):  # trained for another study: take over its time records
-                shared = self.train_dir(model) / "study_sessions.json"
-                recs = self.records()
-                recs.update(json.loads(shared.read_text()) if shared.exists() else {})
-                recs.setdefault(stage, {"seconds": 0.0, "sessions": [], "done": True, "finished": None})
-                _write_json(self.stages_file, recs, sort_keys=False)
+            self._adopt_train_records(model, stage)
             return
         self.run(stage, self._train_args(model, stop_at=None))
+
+    def _adopt_train_records(self, model: str, stage: str) -> None:
+        if not self.done(stage):  # trained for another study: take over its time records
+            shared = self.train_dir(model) / "study_sessions.json"
+            recs = self.records()
+            recs.update(json.loads(shared.read_text()) if shared.exists() else {})
+            recs.setdefault(stage, {"seconds": 0.0, "sessions": [], "done": True, "finished": None})
+            _write_json(self.stages_file, recs, sort_keys=False)
 
     def _require_policy(self, stage: str, policy: Path) -> None:
         if not (policy / "model.safetensors").exists():
@@ -416,6 +539,9 @@ class Study:
         policy = policy or self.policy_dir(model)
         stage = f"offline/{model}{tag}"
         out = self.dir / "offline" / f"{model}{tag}"
+        if is_lerobot(model):
+            self.log(f"=== {stage}: n/a ({LEROBOT_APE_NA})")
+            return
         if self.done(stage) and (out / "offline.json").exists():
             self.log(f"=== {stage}: done, skipped")
             return
@@ -436,7 +562,8 @@ class Study:
             return
         self._require_policy(stage, policy)
         e, r = self.cfg.eval, self.cfg.run
-        args = ["-m", "sim_eval", f"policy={policy}", f"tasks={e.tasks}", f"trials={trials or e.trials}"]
+        spec = self.policy_spec(model, policy)
+        args = ["-m", "sim_eval", f"policy={spec}", f"tasks={e.tasks}", f"trials={trials or e.trials}"]
         args += [f"workers={r.workers}", f"env.image_size={self.cfg.image_size}", f"videos={r.videos}"]
         args += [f"max_steps={e.max_steps}", f"out={self.dir / 'eval' / f'{model}{tag}'}"]
         if model in e.execute_steps:

@@ -100,6 +100,69 @@ def test_eval_mode_per_model_is_a_lever_with_its_own_identity(tmp_path, monkeypa
             study.load_study("micro", args)
 
 
+def test_lerobot_rows_are_validated_like_recipes(tmp_path):
+    def load(*args):
+        return study.run_study(["preset=micro", f"out={tmp_path}", "stages=", *args], log=lambda s: None)
+
+    with pytest.raises(
+        study.StudyError, match=r"unknown recipe\(s\) \['lerobot_actt'\].*lerobot rows \['lerobot_act'\]"
+    ):
+        load("models=[u0_tiny,lerobot_actt]")
+    with pytest.raises(study.StudyError, match=r"budget.model='lerobot_act' is a lerobot row"):
+        load("models=[u0_tiny,lerobot_act]", "budget.model=lerobot_act")
+    with pytest.raises(study.StudyError, match=r"execute_steps names lerobot row\(s\) \['lerobot_act'\]"):
+        load("models=[u0_tiny,lerobot_act]", "eval.execute_steps={lerobot_act: 4}")
+    with pytest.raises(study.StudyError, match=r"train.per_model.lerobot_act takes lerobot-train options"):
+        load("models=[u0_tiny,lerobot_act]", "train.per_model={lerobot_act: [train.lr=1]}")
+    with pytest.raises(study.StudyError, match="lists a model twice"):
+        load("models=[u0_tiny,u0_tiny]")
+    assert study.load_study("cpu", []).models[-1] == "lerobot_act"  # a further row, after the paper's
+
+
+def test_lerobot_train_command_same_data_budget_seed_and_resume(tmp_path):
+    """lerobot-train gets the study's train split, steps, batch size and seed; with a checkpoint it
+    resumes (``--resume`` + that checkpoint's config) instead of starting over."""
+    cfg = study.load_study(
+        "micro", ["models=[u0_tiny,lerobot_act]", "train.per_model={lerobot_act: [--policy.n_heads=4]}"]
+    )
+    s = study.Study(cfg, tmp_path, [], log=lambda m: None)
+    (s.data / "meta").mkdir(parents=True)
+    (s.data / "meta" / "split.json").write_text(json.dumps({"train": [0, 2, 3], "test": [1]}))
+    args = s._lerobot_train_args("lerobot_act")
+    opts = dict(a.split("=", 1) for a in args[2:])
+    assert args[:2] == ["-m", "lerobot.scripts.lerobot_train"]
+    assert opts["--dataset.root"] == str(s.data) and opts["--dataset.episodes"] == "[0,2,3]"
+    assert (opts["--steps"], opts["--batch_size"], opts["--seed"]) == ("20", "4", "0")
+    assert opts["--policy.type"] == "act" and opts["--policy.n_heads"] == "4"
+    assert opts["--output_dir"] == str(s.lerobot_run("lerobot_act"))
+    assert s.policy_dir("lerobot_act") == s.lerobot_run("lerobot_act") / "checkpoints/000020/pretrained_model"
+    assert s.policy_spec("lerobot_act", s.policy_dir("lerobot_act")).startswith("lerobot:")
+    # a run folder with no checkpoint (killed early) is cleared: lerobot-train refuses an existing one
+    (s.lerobot_run("lerobot_act") / "logs").mkdir(parents=True)
+    s._lerobot_train_args("lerobot_act")
+    assert not s.lerobot_run("lerobot_act").exists()
+    last = s.lerobot_run("lerobot_act") / "checkpoints" / "last" / "pretrained_model"
+    last.mkdir(parents=True)
+    (last / "train_config.json").write_text("{}")
+    assert s._lerobot_train_args("lerobot_act")[2:] == [
+        "--resume=true",
+        f"--config_path={last / 'train_config.json'}",
+    ]
+    # its own options are part of the trained model's key; train.py overrides are not
+    other = study.Study(
+        study.load_study("micro", ["models=[u0_tiny,lerobot_act]", "train.overrides=[train.ema=0.99]"]),
+        tmp_path,
+        [],
+        log=lambda m: None,
+    )
+    assert other.train_dir("lerobot_act") != s.train_dir("lerobot_act")  # per_model differs
+    plain = study.Study(
+        study.load_study("micro", ["models=[u0_tiny,lerobot_act]"]), tmp_path, [], log=lambda m: None
+    )
+    assert other.train_dir("lerobot_act") == plain.train_dir("lerobot_act")
+    assert other.train_dir("u0_tiny") != plain.train_dir("u0_tiny")
+
+
 def test_paper_tables_are_self_consistent():
     # the ablation's per-task counts sum to the paper's overall 302/700 and 249/700, and to the online
     # table's category SRs (navigation 87.5 %, grasping 30.0 %)
@@ -207,7 +270,11 @@ def check_every_cell(run: Path, docs: Path, preset: str, models: list[str], step
 
         # offline table: category APEs, overall, test frames; summary.json's APE
         raw = run / "offline" / model / "offline.json"
-        if raw.exists():
+        if study.is_lerobot(model):  # sim_eval.offline cannot score it: n/a with the reason, no number
+            assert not raw.exists() and entry["ape"]["overall"] is None and entry["ape"]["na"]
+            assert offline[f"**{model}**"][2:] == ["n/a"] * 5 + ["--"]
+            assert f"- {model}: n/a because {entry['ape']['na']}" in readme
+        else:
             o = json.loads(raw.read_text())
             assert entry["ape"]["overall"] == pytest.approx(o["overall"]["ape"])
             for col, cat in enumerate(order, start=2):
@@ -222,6 +289,15 @@ def check_every_cell(run: Path, docs: Path, preset: str, models: list[str], step
         assert row[5] == f"{3600 * len(trials) / sum(t['wall_s'] for t in trials):.0f}"
 
     # the CAP ablation rows recomputed from both logs
+    if not {"u0_tiny", "u0_tiny_no_cap"} <= set(models):
+        assert "(needs u0_tiny and u0_tiny_no_cap evaluated)" in readme
+    else:
+        _check_cap(run, readme)
+    _check_budget(run, readme, steps, batch)
+
+
+def _check_cap(run: Path, readme: str) -> None:
+    order = ("navigation", "grasping", "transport", "tracking")
     cap = _section(readme, "CAP ablation")
     a, b = _trials(run, "u0_tiny"), _trials(run, "u0_tiny_no_cap")
     for group in ("overall", *order):
@@ -239,7 +315,9 @@ def check_every_cell(run: Path, docs: Path, preset: str, models: list[str], step
         want = f"| {group} | {sa}/{na} | {sb}/{nb} | {100 * d:+.1f} pts [{100 * lo:+.1f}, {100 * hi:+.1f}] |"
         assert len(rows) == 1 and rows[0].startswith(want)
 
-    # the budget table: one row per point, APE and SR from that point's own files
+
+def _check_budget(run: Path, readme: str, steps: list[int], batch: int) -> None:
+    """The budget table: one row per point, APE and SR from that point's own files."""
     budget = re.findall(r"^\| (\d+) \| (\d+) \| ([0-9.]+) \| (.*) \|$", readme, flags=re.M)
     assert [int(r[0]) for r in budget] == steps
     for step, samples, ape, sr in budget:
@@ -306,3 +384,26 @@ def test_a_changed_recipe_or_parent_recipe_trains_a_new_model(tmp_path, monkeypa
     folder = study.Study(cfg, tmp_path / "out", [], log=lambda s: None).train_dir("u0_tiny")
     monkeypatch.setattr(study, "RECIPES", study.ROOT / "recipes" / "recipe")
     assert study.Study(cfg, tmp_path / "out", [], log=lambda s: None).train_dir("u0_tiny") != folder
+
+
+@pytest.mark.slow
+def test_micro_study_with_lerobot_act(tmp_path):
+    """lerobot's ACT as a study row: lerobot-train on the study's split/budget/seed, scored in closed loop
+    by sim_eval (policy=lerobot:...), its APE n/a with the reason, in every table and summary.json."""
+    pytest.importorskip("lerobot")
+    args = ["preset=micro", f"out={tmp_path}", f"docs={tmp_path / 'docs'}", "models=[u0_tiny,lerobot_act]"]
+    run = study.run_study(args, log=lambda s: None)
+    check_every_cell(run, tmp_path / "docs", "micro", ["u0_tiny", "lerobot_act"], steps=[20], batch=4)
+    trained = next(tmp_path.glob("train/lerobot_act-*/lerobot/checkpoints/000020/pretrained_model"))
+    cfg = json.loads((trained / "train_config.json").read_text())
+    split = json.loads(next(tmp_path.glob("data-*/meta/split.json")).read_text())
+    assert (cfg["steps"], cfg["batch_size"], cfg["seed"]) == (20, 4, 0)
+    assert cfg["dataset"]["episodes"] == split["train"] and cfg["policy"]["type"] == "act"
+    assert {t["mode"] for t in _trials(run, "lerobot_act")} == {"receding"}  # lerobot's own action queue
+    stages = json.loads((run / "stages.json").read_text())
+    assert stages["train/lerobot_act"]["done"] and "offline/lerobot_act" not in stages
+    assert study.run_study(args, log=lambda s: None) == run  # finished: nothing reruns
+    after = json.loads((run / "stages.json").read_text())
+    assert {k: len(v["sessions"]) for k, v in after.items()} == {
+        k: len(v["sessions"]) for k, v in stages.items()
+    }

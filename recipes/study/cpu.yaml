@@ -11,13 +11,14 @@ collect:                       # python -m usim.collect
   episodes: null               # null = the preset's quotas
   max_duration_s: null
   test_fraction: 0.23          # share of each task's episodes held out (offline APE)
-models:                        # recipes/recipe/<name>.yaml, trained and evaluated in this order
+models:                        # recipes/recipe/<name>.yaml or recipes/lerobot/<name>.yaml, in this order
   - u0_tiny
   - u0_tiny_no_cap
   - groot_n15_tiny
   - pi05_tiny
   - openvla_tiny
   - openvla_oft_tiny
+  - lerobot_act                # recipes/lerobot/lerobot_act.yaml: lerobot-train --policy.type=act
 train:                         # the same budget for every model: steps x batch_size samples seen
   steps: 6000
   batch_size: 16

@@ -9,5 +9,6 @@ models:
   - pi05_tiny
   - openvla_tiny
   - openvla_oft_tiny
+  - lerobot_act
 budget:
   fractions: [0.5, 1.0]
