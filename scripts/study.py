@@ -42,10 +42,7 @@ PRESETS = ROOT / "recipes" / "study"
 RECIPES = ROOT / "recipes" / "recipe"
 LEROBOT_MODELS = ROOT / "recipes" / "lerobot"  # study rows trained by lerobot-train (e.g. lerobot_act)
 STAGES = ("collect", "train", "offline", "eval", "report")
-LEROBOT_APE_NA = (
-    "sim_eval.offline scores u0-family checkpoints only (it needs the policy's u0 normaliser and dataset "
-    "features); lerobot rows are scored in closed loop"
-)
+
 SIM_SOURCES = ("usim",)  # the simulator, whose code decides what data and trials are
 MODEL_SOURCES = ("u0", "baselines")  # the models and their training loop
 
@@ -539,16 +536,14 @@ class Study:
         policy = policy or self.policy_dir(model)
         stage = f"offline/{model}{tag}"
         out = self.dir / "offline" / f"{model}{tag}"
-        if is_lerobot(model):
-            self.log(f"=== {stage}: n/a ({LEROBOT_APE_NA})")
-            return
         if self.done(stage) and (out / "offline.json").exists():
             self.log(f"=== {stage}: done, skipped")
             return
         self._require_data(stage)
         self._require_policy(stage, policy)
         o = self.cfg.offline
-        args = ["-m", "sim_eval.offline", f"policy={policy}", f"data.root={self.data}", "split=test"]
+        spec = self.policy_spec(model, policy)
+        args = ["-m", "sim_eval.offline", f"policy={spec}", f"data.root={self.data}", "split=test"]
         args += [f"out={out}", f"frame_stride={o.frame_stride}", f"max_frames={o.max_frames}"]
         self.run(stage, args)
 

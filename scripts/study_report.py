@@ -79,7 +79,6 @@ def load_model(study, model: str, tag: str = "") -> dict[str, Any]:
         keys = {(j.task_id, j.trial) for j in planned_jobs(study, tag)}
         trials = [t for t in trials if (t["task_id"], int(t["trial"])) in keys]
     metrics = _jsonl(study.train_dir(model) / "metrics.jsonl")
-    from study import LEROBOT_APE_NA, is_lerobot
 
     walls = [t["wall_s"] for t in trials if t.get("wall_s")]
     infer = [t["infer_ms_mean"] for t in trials if isinstance(t.get("infer_ms_mean"), int | float)]
@@ -87,7 +86,6 @@ def load_model(study, model: str, tag: str = "") -> dict[str, Any]:
         "trials": trials,
         "summary": summary,
         "offline": _read_json(study.dir / "offline" / f"{model}{tag}" / "offline.json"),
-        "ape_na": LEROBOT_APE_NA if is_lerobot(model) else None,
         "modes": loop_labels(study, model, trials),
         "trials_per_h": 3600 * len(walls) / sum(walls) if walls and sum(walls) > 0 else None,
         "infer_ms": sum(infer) / len(infer) if infer else None,
@@ -114,8 +112,6 @@ def summary_json(study, commit: str, results: dict[str, dict]) -> dict[str, Any]
             entry[group] = {"success": s, "n": n, "ci95": list(wilson_interval(s, n))}
         ape = r["offline"]["overall"]["ape"] if r["offline"] else None
         entry["ape"] = {"overall": ape}
-        if r.get("ape_na"):
-            entry["ape"]["na"] = r["ape_na"]  # why there is no APE (a lerobot row)
         models[model] = entry
     return {"preset": str(study.cfg.name), "commit": commit, "models": models}
 
@@ -200,12 +196,9 @@ def offline_table(results: dict[str, dict]) -> list[str]:
             cells = [_fmt((o["by_category"].get(c) or {}).get("ape")) for c in ONLINE_ORDER]
             cells.append(_fmt(o["overall"]["ape"]))
             lines.append(f"| **{model}** | this study | " + " | ".join(cells) + f" | {o['frames']} |")
-        elif r.get("ape_na"):
-            lines.append(f"| **{model}** | this study | " + " | ".join(["n/a"] * 5) + " | -- |")
         else:
             lines.append(f"| **{model}** | this study | " + " | ".join(["--"] * 5) + " | -- |")
-    notes = [f"- {m}: n/a because {r['ape_na']}." for m, r in results.items() if r.get("ape_na")]
-    return lines + ([""] + notes if notes else [])
+    return lines
 
 
 def cap_table(results: dict[str, dict]) -> list[str]:

@@ -99,6 +99,67 @@ class LeRobotPolicy:
         return self.predict_action_chunk(obs)[0]
 
 
+class _Physical:
+    """The identity normaliser: the adapter's predictions are already in physical units."""
+
+    def unnormalize(self, key: str, x: Any) -> Any:
+        return x
+
+
+class LeRobotOfflineAdapter:
+    """A lerobot policy in the shape ``u0.ape.offline_ape`` scores (the one APE implementation): dataset
+    batches in, physical action chunks out.
+
+    The batch goes through the policy's own preprocessor (its normalisation), ``predict_action_chunk``
+    (ACT: the whole chunk, latent zero as at inference) and its postprocessor (un-normalisation); u0's APE
+    then puts prediction and label in the shared train-split min-max normalisation like every other family.
+    Policies that stack past observations (diffusion's ``n_obs_steps``) would need an observation window
+    per frame and are refused by name."""
+
+    action_key = "action"
+
+    def __init__(self, policy: LeRobotPolicy):
+        cfg = policy.config
+        if getattr(cfg, "observation_delta_indices", None) is not None:
+            raise ConfigError(
+                f"offline APE of lerobot {cfg.type!r} policies is not supported: it stacks past observations "
+                "(observation_delta_indices); score it in closed loop"
+            )
+        if not hasattr(policy.policy, "predict_action_chunk") or not getattr(
+            cfg, "action_delta_indices", None
+        ):
+            raise ConfigError(
+                f"lerobot {cfg.type!r} policy predicts no action chunk; score it in closed loop"
+            )
+        self.lerobot = policy
+        self.config = cfg
+        self.normalizer = _Physical()
+        self.training = False
+
+    def dataset_features(self) -> list[str]:
+        return [*self.config.input_features, self.action_key]
+
+    def delta_timestamps(self, fps: float) -> dict[str, list[float]]:
+        return {self.action_key: [int(k) / fps for k in self.config.action_delta_indices]}
+
+    def eval(self) -> LeRobotOfflineAdapter:
+        self.lerobot.policy.eval()
+        return self
+
+    def train(self, mode: bool = True) -> LeRobotOfflineAdapter:
+        return self  # never trained here: the lerobot policy stays in eval mode
+
+    def sample_actions(self, batch: dict[str, Any], generator: Any = None) -> Any:
+        """(B, H, action_dim) physical actions for a dataset batch (labels dropped before the policy)."""
+        import torch
+
+        inputs = {k: v for k, v in batch.items() if not k.startswith(self.action_key)}
+        inputs = self.lerobot.preprocessor(inputs)
+        with torch.inference_mode():
+            chunk = self.lerobot.policy.predict_action_chunk(inputs)
+        return self.lerobot.postprocessor(chunk)
+
+
 def lerobot_folder(spec: str) -> Path:
     folder = Path(spec[len(PREFIX) :]).expanduser()
     if not (folder / "config.json").is_file():

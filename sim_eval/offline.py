@@ -1,6 +1,7 @@
 """Offline evaluation: APE (action prediction error) on a dataset split, by category, as the paper's table.
 
     python -m sim_eval.offline policy=<checkpoint dir> data.root=<dataset dir> split=test [out=...]
+    python -m sim_eval.offline policy=lerobot:<pretrained_model folder> data.root=...   # e.g. lerobot's ACT
 
 APE itself is ``u0.ape.offline_ape`` (one implementation, shared with training's final evaluation): the
 MSE between predicted and labelled actions, both in one min-max normalisation fitted on the train split,
@@ -199,9 +200,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         cfg = parse_overrides(OfflineConfig, sys.argv[1:] if argv is None else argv)
-        if not Path(cfg.policy).is_dir():
-            raise ConfigError(f"policy={cfg.policy!r} must be a checkpoint folder")
-        policy = _load_checkpoint(cfg.policy, cfg.device)
+        if cfg.policy.startswith("lerobot:"):  # a lerobot-train folder, through lerobot's own processors
+            from .lerobot_policy import LeRobotOfflineAdapter, load_lerobot_policy
+
+            policy = LeRobotOfflineAdapter(load_lerobot_policy(cfg.policy, device=cfg.device))
+        elif not Path(cfg.policy).is_dir():
+            raise ConfigError(
+                f"policy={cfg.policy!r} must be a checkpoint folder or lerobot:<pretrained_model folder>"
+            )
+        else:
+            policy = _load_checkpoint(cfg.policy, cfg.device)
         result = evaluate_offline(
             policy,
             cfg.data["root"],

@@ -83,3 +83,46 @@ def test_sim_eval_scores_a_lerobot_policy(tmp_path, act_folder):
     rows = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
     assert len(rows) == 2 and all(r["steps"] == 6 and r["inferences"] == 6 for r in rows)
     assert all(r["failure"] == "max_steps" and not r["success"] for r in rows)
+
+
+def test_offline_ape_of_a_lerobot_policy_matches_a_hand_computation(tmp_path):
+    """sim_eval.offline on ``lerobot:<folder>``: u0's APE over the ACT chunks that lerobot's own
+    processors and ``predict_action_chunk`` give for each test frame, labels normalised with the train
+    episodes' min-max taken from the raw episodes."""
+    import torch
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.policies.act.modeling_act import ACTPolicy
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from sim_eval.offline import main as offline_main
+    from u0.testing import make_episode, write_synthetic_dataset
+
+    root = write_synthetic_dataset(tmp_path / "ds", 4, episode_length=12, image_size=16, test_episodes=(2, 3))
+    folder = tiny_act_folder(tmp_path / "act" / "pretrained_model", image_size=16)
+    assert offline_main([f"policy=lerobot:{folder}", f"data.root={root}", f"out={tmp_path / 'o'}"]) == 0
+    res = json.loads((tmp_path / "o" / "offline.json").read_text())
+
+    ref = ACTPolicy.from_pretrained(str(folder)).eval()
+    pre, post = make_pre_post_processors(ref.config, pretrained_path=str(folder))
+    frames = LeRobotDataset("usim/ds", root=root, episodes=[2, 3])
+    train = np.concatenate([make_episode(e, 12, 16).action for e in (0, 1)])
+    lo, hi = train.min(0), train.max(0)
+    centre, scale = (hi + lo) / 2, np.where((hi - lo) / 2 < 1e-6, 1, (hi - lo) / 2)
+    chunk, per_cat, first_cat = 4, {}, {}
+    for i in range(len(frames)):
+        f = frames[i]
+        batch = {
+            k: f[k][None] for k in ("observation.images.ego", "observation.images.wrist", "observation.state")
+        }
+        with torch.inference_mode():
+            pred = post(ref.predict_action_chunk(pre({**batch, "task": [f["task"]]})))[0].numpy()
+        ep = make_episode(int(f["episode_index"]), 12, 16)
+        t = int(f["frame_index"])
+        label = ep.action[t : t + chunk]  # steps past the episode's end are padding: not scored
+        err = (((pred[: len(label)] - centre) / scale - (label - centre) / scale) ** 2).mean(-1)
+        per_cat.setdefault(ep.category, []).append(err.mean())
+        first_cat.setdefault(ep.category, []).append(err[0])
+    for cat, vals in per_cat.items():
+        assert res["by_category"][cat]["ape"] == pytest.approx(np.mean(vals), rel=1e-4)
+        assert res["by_category"][cat]["ape_first_action"] == pytest.approx(np.mean(first_cat[cat]), rel=1e-4)
+    assert res["horizon"] == chunk and res["frames"] == 24 and not res["has_cap"]

@@ -270,17 +270,12 @@ def check_every_cell(run: Path, docs: Path, preset: str, models: list[str], step
 
         # offline table: category APEs, overall, test frames; summary.json's APE
         raw = run / "offline" / model / "offline.json"
-        if study.is_lerobot(model):  # sim_eval.offline cannot score it: n/a with the reason, no number
-            assert not raw.exists() and entry["ape"]["overall"] is None and entry["ape"]["na"]
-            assert offline[f"**{model}**"][2:] == ["n/a"] * 5 + ["--"]
-            assert f"- {model}: n/a because {entry['ape']['na']}" in readme
-        else:
-            o = json.loads(raw.read_text())
-            assert entry["ape"]["overall"] == pytest.approx(o["overall"]["ape"])
-            for col, cat in enumerate(order, start=2):
-                want = o["by_category"].get(cat)
-                assert offline[f"**{model}**"][col] == (f"{want['ape']:.4f}" if want else "--")
-            assert offline[f"**{model}**"][6:] == [f"{o['overall']['ape']:.4f}", str(o["frames"])]
+        o = json.loads(raw.read_text())
+        assert entry["ape"]["overall"] == pytest.approx(o["overall"]["ape"])
+        for col, cat in enumerate(order, start=2):
+            want = o["by_category"].get(cat)
+            assert offline[f"**{model}**"][col] == (f"{want['ape']:.4f}" if want else "--")
+        assert offline[f"**{model}**"][6:] == [f"{o['overall']['ape']:.4f}", str(o["frames"])]
 
         # control loop and speed: modes, inference ms, trials/h from the trials; loss from metrics.jsonl
         row = speed[model]
@@ -388,8 +383,8 @@ def test_a_changed_recipe_or_parent_recipe_trains_a_new_model(tmp_path, monkeypa
 
 @pytest.mark.slow
 def test_micro_study_with_lerobot_act(tmp_path):
-    """lerobot's ACT as a study row: lerobot-train on the study's split/budget/seed, scored in closed loop
-    by sim_eval (policy=lerobot:...), its APE n/a with the reason, in every table and summary.json."""
+    """lerobot's ACT as a study row: lerobot-train on the study's split/budget/seed, its offline APE and
+    closed loop through sim_eval (policy=lerobot:...), in every table and summary.json."""
     pytest.importorskip("lerobot")
     args = ["preset=micro", f"out={tmp_path}", f"docs={tmp_path / 'docs'}", "models=[u0_tiny,lerobot_act]"]
     run = study.run_study(args, log=lambda s: None)
@@ -401,7 +396,9 @@ def test_micro_study_with_lerobot_act(tmp_path):
     assert cfg["dataset"]["episodes"] == split["train"] and cfg["policy"]["type"] == "act"
     assert {t["mode"] for t in _trials(run, "lerobot_act")} == {"receding"}  # lerobot's own action queue
     stages = json.loads((run / "stages.json").read_text())
-    assert stages["train/lerobot_act"]["done"] and "offline/lerobot_act" not in stages
+    assert stages["train/lerobot_act"]["done"] and stages["offline/lerobot_act"]["done"]
+    offline = json.loads((run / "offline" / "lerobot_act" / "offline.json").read_text())
+    assert offline["horizon"] == 16 and offline["policy"].startswith("lerobot:")  # its 16-step chunk
     assert study.run_study(args, log=lambda s: None) == run  # finished: nothing reruns
     after = json.loads((run / "stages.json").read_text())
     assert {k: len(v["sessions"]) for k, v in after.items()} == {
