@@ -34,6 +34,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
@@ -42,7 +43,6 @@ PRESETS = ROOT / "recipes" / "study"
 RECIPES = ROOT / "recipes" / "recipe"
 LEROBOT_MODELS = ROOT / "recipes" / "lerobot"  # study rows trained by lerobot-train (e.g. lerobot_act)
 STAGES = ("collect", "train", "offline", "eval", "report")
-
 SIM_SOURCES = ("usim",)  # the simulator, whose code decides what data and trials are
 MODEL_SOURCES = ("u0", "baselines")  # the models and their training loop
 
@@ -452,6 +452,34 @@ class Study:
             args.append("resume=true")
         return args
 
+    def lerobot_data(self) -> Path:
+        """The study's dataset as lerobot-train should read it: the same files (symlinks), but
+        ``meta/stats.json`` from the train split alone (``u0.training.data.split_stats``). lerobot-train fits
+        its normaliser on ``stats.json``, which lerobot writes over every episode, test split included;
+        every train.py model is fitted on the train split's stats, so the lerobot row is too."""
+        view = self.data.with_name(self.data.name + "-lerobot")
+        if (view / "meta" / "stats.json").exists():
+            return view
+        from u0.training.data import split_stats
+
+        tmp = view.with_name(view.name + ".tmp")
+        for stale in (tmp, view):  # a half-built view (no stats.json) is rebuilt
+            shutil.rmtree(stale, ignore_errors=True)
+        (tmp / "meta").mkdir(parents=True)
+        for entry in self.data.iterdir():
+            if entry.name != "meta":
+                (tmp / entry.name).symlink_to(entry.resolve())
+        for entry in (self.data / "meta").iterdir():
+            if entry.name != "stats.json":
+                (tmp / "meta" / entry.name).symlink_to(entry.resolve())
+        stats = {
+            feature: {k: np.asarray(v).tolist() for k, v in values.items()}
+            for feature, values in split_stats(self.data, "train").items()
+        }
+        (tmp / "meta" / "stats.json").write_text(json.dumps(stats, indent=2))
+        os.replace(tmp, view)
+        return view
+
     def _lerobot_train_args(self, model: str) -> list[str]:
         """``lerobot-train`` on the study's train split, with its steps, batch size and seed; a run with a
         checkpoint resumes from its last one (``--resume`` reads the rest from that checkpoint's config)."""
@@ -469,7 +497,7 @@ class Study:
             "-m",
             "lerobot.scripts.lerobot_train",
             "--dataset.repo_id=local/usim",  # only a name: the data is read from --dataset.root
-            f"--dataset.root={self.data}",
+            f"--dataset.root={self.lerobot_data()}",
             "--dataset.episodes=[" + ",".join(map(str, split_episodes(self.data, "train"))) + "]",
             f"--policy.type={spec['policy_type']}",
             "--policy.device=cpu",
@@ -486,6 +514,14 @@ class Study:
             *[str(a) for a in t.per_model.get(model, [])],
         ]
 
+    def _prune_lerobot(self, model: str, keep: int = 2) -> None:
+        """lerobot-train keeps every checkpoint (~200 MB each for lerobot_act): keep the last ``keep``,
+        like train.py's ``keep_last=2``."""
+        root = self.lerobot_run(model) / "checkpoints"
+        steps = sorted(p for p in root.iterdir() if p.name.isdigit() and not p.is_symlink())
+        for old in steps[:-keep]:
+            shutil.rmtree(old)
+
     def train(self, model: str) -> None:
         stage = f"train/{model}"
         self._require_data(stage)
@@ -495,6 +531,7 @@ class Study:
                 self._adopt_train_records(model, stage)
                 return
             self.run(stage, self._lerobot_train_args(model))
+            self._prune_lerobot(model)
             return
         if model == self.cfg.budget.model:
             for step in [p for p in self.budget_points() if p < int(self.cfg.train.steps)]:

@@ -10,6 +10,7 @@ import shutil
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -125,13 +126,25 @@ def test_lerobot_train_command_same_data_budget_seed_and_resume(tmp_path):
     cfg = study.load_study(
         "micro", ["models=[u0_tiny,lerobot_act]", "train.per_model={lerobot_act: [--policy.n_heads=4]}"]
     )
+    from u0.testing import write_synthetic_dataset
+    from u0.training.data import dataset_stats, split_stats
+
     s = study.Study(cfg, tmp_path, [], log=lambda m: None)
-    (s.data / "meta").mkdir(parents=True)
-    (s.data / "meta" / "split.json").write_text(json.dumps({"train": [0, 2, 3], "test": [1]}))
+    write_synthetic_dataset(s.data, num_episodes=4, episode_length=6, image_size=16, test_episodes=(1,))
     args = s._lerobot_train_args("lerobot_act")
     opts = dict(a.split("=", 1) for a in args[2:])
     assert args[:2] == ["-m", "lerobot.scripts.lerobot_train"]
-    assert opts["--dataset.root"] == str(s.data) and opts["--dataset.episodes"] == "[0,2,3]"
+    assert opts["--dataset.episodes"] == "[0,2,3]"  # the train split (meta/split.json)
+    # lerobot-train reads the same files, but its normaliser's stats.json is the train split's alone
+    view = Path(opts["--dataset.root"])
+    assert view != s.data and (view / "data").resolve() == (s.data / "data").resolve()
+    train, full = split_stats(s.data, "train"), dataset_stats(s.data)
+    seen = json.loads((view / "meta" / "stats.json").read_text())
+    for key in ("action", "observation.state"):
+        assert seen[key]["max"] == pytest.approx(np.asarray(train[key]["max"]).tolist())
+    assert seen["observation.state"]["max"] != pytest.approx(
+        np.asarray(full["observation.state"]["max"]).tolist()
+    )
     assert (opts["--steps"], opts["--batch_size"], opts["--seed"]) == ("20", "4", "0")
     assert opts["--policy.type"] == "act" and opts["--policy.n_heads"] == "4"
     assert opts["--output_dir"] == str(s.lerobot_run("lerobot_act"))
@@ -390,11 +403,23 @@ def test_micro_study_with_lerobot_act(tmp_path):
     run = study.run_study(args, log=lambda s: None)
     check_every_cell(run, tmp_path / "docs", "micro", ["u0_tiny", "lerobot_act"], steps=[20], batch=4)
     trained = next(tmp_path.glob("train/lerobot_act-*/lerobot/checkpoints/000020/pretrained_model"))
+    kept = sorted(p.name for p in trained.parents[1].iterdir())
+    assert kept == ["000015", "000020", "last"]  # older checkpoints pruned, like train.py's keep_last=2
     cfg = json.loads((trained / "train_config.json").read_text())
-    split = json.loads(next(tmp_path.glob("data-*/meta/split.json")).read_text())
+    split = json.loads(next(tmp_path.glob("data-*[0-9a-f]/meta/split.json")).read_text())
     assert (cfg["steps"], cfg["batch_size"], cfg["seed"]) == (20, 4, 0)
     assert cfg["dataset"]["episodes"] == split["train"] and cfg["policy"]["type"] == "act"
     assert {t["mode"] for t in _trials(run, "lerobot_act")} == {"receding"}  # lerobot's own action queue
+    # its normaliser was fitted on the train split's stats, like every train.py model's
+    from safetensors.torch import load_file
+
+    from u0.training.data import split_stats
+
+    data = next(p for p in tmp_path.glob("data-*") if p.is_dir() and not p.name.endswith("-lerobot"))
+    train = split_stats(data, "train")
+    saved = load_file(next(trained.glob("policy_preprocessor_step_*_normalizer_processor.safetensors")))
+    for key in ("action", "observation.state"):
+        np.testing.assert_allclose(saved[f"{key}.mean"].numpy(), np.asarray(train[key]["mean"]), rtol=1e-5)
     stages = json.loads((run / "stages.json").read_text())
     assert stages["train/lerobot_act"]["done"] and stages["offline/lerobot_act"]["done"]
     offline = json.loads((run / "offline" / "lerobot_act" / "offline.json").read_text())
@@ -404,3 +429,18 @@ def test_micro_study_with_lerobot_act(tmp_path):
     assert {k: len(v["sessions"]) for k, v in after.items()} == {
         k: len(v["sessions"]) for k, v in stages.items()
     }
+
+    # interrupted after its step-15 checkpoint: the next run resumes there (lerobot's --resume), to the
+    # same weights as the uninterrupted run (its data order and RNG states are in the checkpoint)
+    import torch
+
+    final = load_file(trained / "model.safetensors")
+    checkpoints = trained.parents[1]
+    shutil.rmtree(checkpoints / "000020")
+    (checkpoints / "last").unlink()
+    (checkpoints / "last").symlink_to("000015")
+    study.run_study([*args, "stages=train"], log=lambda s: None)
+    log = (run / "logs" / "train_lerobot_act.log").read_text()
+    assert "--resume=true" in log.split("\n$ ")[-1] and "Resuming data order" in log
+    again = load_file(trained / "model.safetensors")
+    assert all(torch.equal(final[k], again[k]) for k in final)
