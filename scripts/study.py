@@ -396,8 +396,15 @@ class Study:
             "code": model_fingerprint(model),
         }
         if is_lerobot(model):  # train.overrides are train.py keys: they do not reach lerobot-train
+            from importlib.metadata import version
+
             key["overrides"] = []
             key["lerobot"] = lerobot_spec(model)
+            # what decides its weights is lerobot's code and its spec, not u0/baselines/train.py
+            key["code"] = {
+                "lerobot": version("lerobot"),
+                "spec": _files_digest([LEROBOT_MODELS / f"{model}.yaml"]),
+            }
         return self.out / "train" / f"{model}-{_digest(key)}"
 
     def lerobot_run(self, model: str) -> Path:
