@@ -40,6 +40,7 @@ train:
   betas: [0.95, 0.999]
   eps: 1.0e-8
   warmup_ratio: 0.05
+  vision_lr_scale: 1.0         # the vision towers' lr = lr x this (u0/training/loop.py: param_groups)
   grad_clip: 1.0
   mixed_precision: auto        # auto (bf16 on GPUs that have it, else fp32) | no | bf16 | fp16
   ema: null                    # e.g. 0.999

@@ -199,3 +199,17 @@ def test_hidden_state_dims_are_never_read_and_out_of_range_ones_refused():
     assert not np.array_equal(c, d)
     with pytest.raises(ValueError, match=r"hidden_state_dims \[29\] outside the state's 0..28"):
         _tiny(overrides=["policy.hidden_state_dims=[29]"])
+
+
+def test_vision_lr_scale_puts_exactly_the_vision_tower_in_its_own_group():
+    from u0.training.loop import param_groups
+
+    policy = _tiny()
+    assert len(param_groups(policy, 3e-4)) == 1  # the default: the layout of earlier runs' optimiser state
+    rest, vision = param_groups(policy, 3e-4, 10.0)
+    tower = {id(p) for p in policy.backbone.vision_model.parameters()}
+    assert {id(p) for p in vision["params"]} == tower and vision["lr"] == pytest.approx(3e-3)
+    every = [id(p) for p in policy.parameters() if p.requires_grad]
+    assert sorted(every) == sorted(id(p) for p in rest["params"] + vision["params"])
+    with pytest.raises(ValueError, match="vision_lr_scale must be > 0"):
+        param_groups(policy, 3e-4, 0.0)

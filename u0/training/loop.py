@@ -55,6 +55,31 @@ def cosine_with_warmup(optimizer, total_steps: int, warmup_steps: int, min_ratio
 
 
 @torch.no_grad()
+def vision_parameters(policy: torch.nn.Module) -> list[torch.nn.Parameter]:
+    """The trainable parameters of the policy's vision towers (``vision_modules()`` of its VLM, found as
+    ``policy.backbone`` or ``policy.vlm``)."""
+    vlm = getattr(policy, "backbone", None) or getattr(policy, "vlm", None)
+    modules = vlm.vision_modules() if vlm is not None and hasattr(vlm, "vision_modules") else []
+    return [p for m in modules for p in m.parameters() if p.requires_grad]
+
+
+def param_groups(policy: torch.nn.Module, lr: float, vision_lr_scale: float = 1.0) -> list[dict]:
+    """AdamW groups: one (the default), or the vision towers at ``lr * vision_lr_scale`` and the rest at
+    ``lr``. Why: from random init the vision tower of a tiny VLA gets ~30x less gradient than the action
+    expert (docs/study/levers.md) and its features stay uninformative."""
+    params = [p for p in policy.parameters() if p.requires_grad]
+    if vision_lr_scale == 1.0:
+        return [{"params": params}]  # the optimiser state layout of runs before this option
+    if not vision_lr_scale > 0:
+        raise ValueError(f"train.vision_lr_scale must be > 0, got {vision_lr_scale}")
+    vision = vision_parameters(policy)
+    if not vision:
+        raise ValueError("train.vision_lr_scale is set but the policy has no trainable vision tower")
+    ids = {id(p) for p in vision}
+    rest = [p for p in params if id(p) not in ids]
+    return [{"params": rest}, {"params": vision, "lr": lr * vision_lr_scale}]
+
+
 def ema_update(ema_model: torch.nn.Module, model: torch.nn.Module, decay: float) -> None:
     ema_params = [p for p in ema_model.parameters()]
     params = [p.detach() for p in model.parameters()]
@@ -185,9 +210,12 @@ def train(cfg: DictConfig) -> Path:
     ema_decay = tcfg.ema
     ema_policy = copy.deepcopy(policy).requires_grad_(False) if ema_decay else None
 
-    params = [p for p in policy.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(
-        params, lr=tcfg.lr, betas=tuple(tcfg.betas), eps=tcfg.eps, weight_decay=tcfg.weight_decay
+        param_groups(policy, tcfg.lr, float(tcfg.get("vision_lr_scale", 1.0))),
+        lr=tcfg.lr,
+        betas=tuple(tcfg.betas),
+        eps=tcfg.eps,
+        weight_decay=tcfg.weight_decay,
     )
     scheduler = cosine_with_warmup(
         optimizer, tcfg.steps, int(tcfg.warmup_ratio * tcfg.steps), tcfg.min_lr_ratio
