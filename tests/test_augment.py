@@ -50,7 +50,10 @@ def test_jitter_changes_colours_within_range_and_is_seeded():
 
 def test_off_by_default_and_options_are_checked():
     assert make_augment(None) is None and make_augment({"enabled": False}) is None
-    assert compose_recipe("u0_tiny").train.augment.enabled  # the authors' recipe, tiny included
+    # the authors' recipe at paper scale; off at CPU scale, where it kept the vision tower from learning
+    tiny = ["u0_tiny", "u0_tiny_no_cap", "groot_n15_tiny", "pi05_tiny", "openvla_tiny", "openvla_oft_tiny"]
+    assert not any(compose_recipe(r).train.augment.enabled for r in tiny)
+    assert compose_recipe("u0_full").train.augment.enabled
     assert compose_recipe("u0_full").train.augment.crop_scale == 0.95
     assert compose_recipe("openvla").train.augment.enabled and compose_recipe("pi05").train.augment.enabled
     with pytest.raises(KeyError, match="valid: brightness"):

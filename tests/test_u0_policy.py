@@ -194,7 +194,7 @@ def test_hidden_state_dims_are_never_read_and_out_of_range_ones_refused():
     other["observation.state"][5:13] += 0.7  # the hidden dims change: nothing else does
     a, b = policy.predict_action_chunk(obs, seed=0), policy.predict_action_chunk(other, seed=0)
     np.testing.assert_array_equal(a, b)
-    seen = _tiny().eval()  # the same weights without hiding: the change reaches the actions
+    seen = _tiny(overrides=["policy.hidden_state_dims=[]"]).eval()  # without hiding, the change shows
     c, d = seen.predict_action_chunk(obs, seed=0), seen.predict_action_chunk(other, seed=0)
     assert not np.array_equal(c, d)
     with pytest.raises(ValueError, match=r"hidden_state_dims \[29\] outside the state's 0..28"):

@@ -9,7 +9,10 @@ train:
   lr: 3.0e-4
   save_every: 500
   augment:                 # OpenVLA's image_aug: random crop of 90 % area (95 % side) + colour jitter
-    enabled: true
+    # Off at CPU scale (on at paper scale): from random init it kept the vision tower from learning.
+    # u0_tiny, 2000 x 16 samples: images moved the action 0.008 with it, 0.076 without; GotoChargeStation
+    # 0/8 with it, 5/7+ without (docs/study/levers.md). `train.augment.enabled=true` restores it.
+    enabled: false
     crop_scale: 0.949
     brightness: 0.2
     contrast: 0.2

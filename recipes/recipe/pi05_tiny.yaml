@@ -10,7 +10,10 @@ train:
   lr: 3.0e-4
   save_every: 500
   augment:                 # as recipe=pi05 (openpi's augmentation)
-    enabled: true
+    # Off at CPU scale (on at paper scale): from random init it kept the vision tower from learning.
+    # u0_tiny, 2000 x 16 samples: images moved the action 0.008 with it, 0.076 without; GotoChargeStation
+    # 0/8 with it, 5/7+ without (docs/study/levers.md). `train.augment.enabled=true` restores it.
+    enabled: false
     crop_scale: 0.95
     brightness: 0.3
     contrast: 0.4
@@ -25,7 +28,7 @@ policy:
   max_action_dim: 32
   state_dim: 29
   n_state_bins: 256
-  hidden_state_dims: []      # never written into the prompt, e.g. [5..12] (pwm: the last commands)
+  hidden_state_dims: [5, 6, 7, 8, 9, 10, 11, 12, 18, 19, 20, 21, 22, 23]  # as u0_tiny: pwm + velocities
   normalization:
     observation.state: q01_q99
     action: q01_q99

@@ -8,7 +8,10 @@ train:
   lr: 3.0e-4
   save_every: 500
   augment:                 # GR00T N1.5's / the authors' data config: random crop 95 % + colour jitter
-    enabled: true
+    # Off at CPU scale (on at paper scale): from random init it kept the vision tower from learning.
+    # u0_tiny, 2000 x 16 samples: images moved the action 0.008 with it, 0.076 without; GotoChargeStation
+    # 0/8 with it, 5/7+ without (docs/study/levers.md). `train.augment.enabled=true` restores it.
+    enabled: false
     crop_scale: 0.95
     brightness: 0.3
     contrast: 0.4
@@ -24,7 +27,9 @@ policy:
   embodiment_id: 0
   action_head_checkpoint: null   # a GR00T-format folder to initialise the DiT from (docs/u0.md)
   state_transform: sincos
-  hidden_state_dims: []      # state dims the policy never reads, e.g. [5..12] (pwm: the last commands)
+  # State dims the policy never reads: pwm [5:13] (the commands just sent) and the velocities dvl_v, imu_av
+  # [18:24]. A small BC policy copies them instead of looking (scripts/state_reliance.py, levers.md).
+  hidden_state_dims: [5, 6, 7, 8, 9, 10, 11, 12, 18, 19, 20, 21, 22, 23]
   normalization:
     observation.state: identity
     action: min_max
