@@ -29,6 +29,7 @@ RECIPE_KEYS = (
     "max_action_dim",
     "embodiment_id",
     "state_transform",
+    "hidden_state_dims",
     "backbone",
     "sensor_encoder",
     "action_expert",
@@ -68,6 +69,7 @@ class U0Config(PreTrainedConfig):
     max_action_dim: int | None = None
     embodiment_id: int | None = None
     state_transform: str | None = None  # applied by the preprocessor (SinCosStateStep), not the model
+    hidden_state_dims: list[int] | None = None  # state dims zeroed by the preprocessor (u0's option)
     # u0 registry parts: {"name": <registered name>, **options} (u0.registry.available(kind) lists them)
     backbone: dict[str, Any] | None = None
     sensor_encoder: dict[str, Any] | None = None
@@ -98,6 +100,8 @@ class U0Config(PreTrainedConfig):
             for key in RECIPE_KEYS:
                 if getattr(self, key) is None:
                     setattr(self, key, section.get(key))
+        if self.hidden_state_dims is None:
+            self.hidden_state_dims = []
         missing = [k for k in RECIPE_KEYS if k != "head" and getattr(self, k) is None]
         if missing:
             raise ValueError(

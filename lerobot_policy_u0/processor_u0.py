@@ -26,24 +26,28 @@ from lerobot.processor import (
 from lerobot.processor.factory import make_policy_processor_pipelines
 from lerobot.utils.constants import ACTION, OBS_STATE
 
-from u0.sensors.state_transform import transform_state, transformed_dim
+from u0.sensors.state_transform import hide_state_dims, transform_state, transformed_dim
 
 
 @dataclass
 @ProcessorStepRegistry.register(name="u0_state_transform")
 class SinCosStateStep(ObservationProcessorStep):
-    """``observation.state`` -> u0's state transform (``sincos``: [sin(s), cos(s)], 29 -> 58)."""
+    """``observation.state`` -> u0's state transform (``sincos``: [sin(s), cos(s)], 29 -> 58), after
+    zeroing u0's ``hidden_state_dims`` (as U0Policy does: the state is not normalised first)."""
 
     kind: str = "sincos"
+    hidden: tuple[int, ...] = ()
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
         if OBS_STATE in observation:
             observation = dict(observation)
-            observation[OBS_STATE] = transform_state(observation[OBS_STATE].float(), self.kind)
+            state = observation[OBS_STATE].float()
+            state = hide_state_dims(state, list(self.hidden), state.shape[-1])
+            observation[OBS_STATE] = transform_state(state, self.kind)
         return observation
 
     def get_config(self) -> dict[str, Any]:
-        return {"kind": self.kind}
+        return {"kind": self.kind, "hidden": list(self.hidden)}
 
     def transform_features(
         self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
@@ -75,7 +79,7 @@ def make_u0_pre_post_processors(
     if config.target_key in (config.input_features or {}):
         target = {config.target_key: config.input_features[config.target_key]}
         steps.append(NormalizerProcessorStep(features=target, norm_map=minmax, stats=only(config.target_key)))
-    steps.append(SinCosStateStep(kind=config.state_transform))
+    steps.append(SinCosStateStep(kind=config.state_transform, hidden=tuple(config.hidden_state_dims or ())))
     post = [
         UnnormalizerProcessorStep(features=action, norm_map=minmax, stats=only(ACTION)),
         DeviceProcessorStep(device="cpu"),

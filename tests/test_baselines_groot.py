@@ -34,8 +34,10 @@ def test_forward_backward_and_predict_shapes(tiny):
     assert tiny.predict_action_chunk(synthetic_observation(0, 0), seed=0).shape == (16, 13)
 
 
-def test_state_is_raw_min_max_padded_to_64(tiny):
-    """The state token is the state MLP of the min-max normalised raw state, zero-padded 29 -> 64."""
+def test_state_is_raw_min_max_padded_to_64():
+    """The state token is the state MLP of the min-max normalised raw state, zero-padded 29 -> 64 (the
+    recipe's hidden_state_dims off, so every dim shows)."""
+    tiny = tiny_policy("groot_n15_tiny", ["policy.hidden_state_dims=[]"], stats=STATS)
     state = torch.tensor(synthetic_observation(1, 4)["observation.state"])[None]
     padded, mask = groot_state(tiny.normalizer, state)
     lo, hi = STATS["observation.state"]["min"], STATS["observation.state"]["max"]

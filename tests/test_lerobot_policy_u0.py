@@ -88,7 +88,9 @@ def test_processors_sincos_state_and_min_max_action_and_target():
     pre, post = make_pre_post_processors(cfg, dataset_stats=_stats_t())
     raw = _batch()
     out = pre(dict(raw))
-    s = raw["observation.state"]
+    s = raw["observation.state"].clone()
+    s[..., cfg.hidden_state_dims] = 0.0  # the recipe's hidden dims (pwm, velocities) are zeroed first
+    assert cfg.hidden_state_dims == [5, 6, 7, 8, 9, 10, 11, 12, 18, 19, 20, 21, 22, 23]
     torch.testing.assert_close(out["observation.state"], torch.cat([torch.sin(s), torch.cos(s)], -1))
     lo, hi = torch.tensor(LO[1:], dtype=torch.float32), torch.tensor(HI[1:], dtype=torch.float32)
     torch.testing.assert_close(out["action"][..., 1:], 2 * (raw["action"][..., 1:] - lo) / (hi - lo) - 1)
