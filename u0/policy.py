@@ -18,7 +18,13 @@ from u0 import registry
 from u0.policy_base import BasePolicy
 from u0.processor import STATE_KEY, ObservationProcessor
 from u0.sensors.normalizer import Normalizer
-from u0.sensors.state_transform import hide_state_dims, pad_to, transform_state, transformed_dim
+from u0.sensors.state_transform import (
+    check_state_dims,
+    hide_state_dims,
+    pad_to,
+    transform_state,
+    transformed_dim,
+)
 from u0.tokenizer import LocalHFTokenizer
 
 TOKENIZER_DIR = "tokenizer"
@@ -86,7 +92,7 @@ class U0Policy(BasePolicy):
         )
         if transformed_dim(config.state_dim, config.state_transform) > config.max_state_dim:
             raise ValueError("transformed state exceeds max_state_dim")
-        hide_state_dims(torch.zeros(config.state_dim), config.hidden_state_dims, config.state_dim)  # checks
+        check_state_dims(config.hidden_state_dims, config.state_dim)
         name, opts = _split(config.sensor_encoder, "sensor_encoder")
         self.state_encoder = registry.build(
             "sensor_encoder",

@@ -50,7 +50,7 @@ from u0.backbones.base import Backbone, BackboneOutput
 from u0.policy_base import BasePolicy
 from u0.processor import STATE_KEY, camera_slots, prepare_images
 from u0.sensors.normalizer import Normalizer
-from u0.sensors.state_transform import hide_state_dims
+from u0.sensors.state_transform import check_state_dims, hide_state_dims
 from u0.tokenizer import make_tokenizer
 from u0.weights import Ignore, match_state, read_safetensors_folder, rename
 
@@ -394,7 +394,7 @@ class Pi05Policy(BasePolicy):
 
     def __init__(self, config: Pi05Config, normalizer: Normalizer):
         super().__init__(config, normalizer)
-        hide_state_dims(torch.zeros(config.state_dim), config.hidden_state_dims, config.state_dim)  # checks
+        check_state_dims(config.hidden_state_dims, config.state_dim)
         name, opts = split_part(config.backbone, "backbone")
         self.vlm: PaliGemmaBackbone = registry.build("backbone", name, **opts)
         name, opts = split_part(config.action_expert, "action_expert")

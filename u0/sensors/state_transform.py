@@ -34,14 +34,19 @@ def pad_to(x: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.nn.functional.pad(x, (0, size - d)), mask
 
 
-def hide_state_dims(state: torch.Tensor, dims, state_dim: int) -> torch.Tensor:
-    """``state`` (normalised, ``(..., state_dim)``) with ``dims`` set to 0, a constant the policy cannot
-    read anything from (``hidden_state_dims`` of U0 and pi0.5). Raises on a dim outside the state."""
-    if not dims:
-        return state
+def check_state_dims(dims, state_dim: int) -> None:
+    """Raise on a ``hidden_state_dims`` entry outside the state (checked when the policy is built)."""
     bad = [d for d in dims if not 0 <= int(d) < state_dim]
     if bad:
         raise ValueError(f"hidden_state_dims {bad} outside the state's 0..{state_dim - 1}")
+
+
+def hide_state_dims(state: torch.Tensor, dims, state_dim: int) -> torch.Tensor:
+    """``state`` (normalised, ``(..., state_dim)``) with ``dims`` set to 0, a constant the policy cannot
+    read anything from (``hidden_state_dims`` of U0 and pi0.5)."""
+    if not dims:
+        return state
+    check_state_dims(dims, state_dim)
     state = state.clone()
     state[..., [int(d) for d in dims]] = 0.0
     return state

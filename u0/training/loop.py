@@ -58,7 +58,9 @@ def cosine_with_warmup(optimizer, total_steps: int, warmup_steps: int, min_ratio
 def vision_parameters(policy: torch.nn.Module) -> list[torch.nn.Parameter]:
     """The trainable parameters of the policy's vision towers (``vision_modules()`` of its VLM, found as
     ``policy.backbone`` or ``policy.vlm``)."""
-    vlm = getattr(policy, "backbone", None) or getattr(policy, "vlm", None)
+    vlm = getattr(policy, "backbone", None)
+    if vlm is None:
+        vlm = getattr(policy, "vlm", None)
     modules = vlm.vision_modules() if vlm is not None and hasattr(vlm, "vision_modules") else []
     return [p for m in modules for p in m.parameters() if p.requires_grad]
 
