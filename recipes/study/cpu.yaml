@@ -6,7 +6,7 @@ name: cpu
 seed: 0
 image_size: 64                 # camera images (collection and evaluation alike)
 collect:                       # python -m usim.collect
-  preset: usim_cpu             # 228 episodes over all twenty tasks in the paper's category shares
+  preset: usim_cpu             # 455 episodes over all twenty tasks in the paper's category shares
   tasks: null                  # null = all of the preset's
   episodes: null               # null = the preset's quotas
   max_duration_s: null
@@ -20,7 +20,7 @@ models:                        # recipes/recipe/<name>.yaml or recipes/lerobot/<
   - openvla_oft_tiny
   - lerobot_act                # recipes/lerobot/lerobot_act.yaml: lerobot-train --policy.type=act
 train:                         # the same budget for every model: steps x batch_size samples seen
-  steps: 6000
+  steps: 10000
   batch_size: 16
   overrides: []                # extra train.py key=value for every model (e.g. train.ema=0.999)
   per_model: {}                # recipe -> extra key=value (a lever tried on one model)
@@ -40,7 +40,7 @@ eval:                          # python -m sim_eval, each model in its paper con
   ensemble_coeff: 0.01         # ensemble mode: ACT's m, w_i = exp(-m i) with i = 0 the oldest prediction
 run:                           # how to run, not what: not part of the identity
   workers: 2                   # collection and evaluation processes
-  train_threads: 1             # torch intra-op threads while training (2 shared cores)
+  train_threads: 2             # torch intra-op threads while training (stages run one at a time)
   eval_threads: 1              # OMP/MKL threads of evaluation and APE processes (0 = torch's default)
   videos: 1                    # recorded trials per task
   nice: 0
