@@ -6,7 +6,7 @@ name: cpu
 seed: 0
 image_size: 64                 # camera images (collection and evaluation alike)
 collect:                       # python -m usim.collect
-  preset: usim_cpu             # 455 episodes over all twenty tasks in the paper's category shares
+  preset: usim_cpu             # 910 episodes over all twenty tasks in the paper's category shares
   tasks: null                  # null = all of the preset's
   episodes: null               # null = the preset's quotas
   max_duration_s: null

@@ -65,9 +65,9 @@ PRESETS: dict[str, Preset] = {
         per_category={"navigation": 26},
     ),
     "usim_cpu": Preset(
-        "the paper's shape at 20% for a 2-core study (455 episodes, ~150K frames at 64 px)",
-        per_task={"grasping": 26, "transport": 26, "tracking": 13},
-        per_category={"navigation": 104},
+        "the paper's shape at 40% for a 2-core study (910 episodes, ~300K frames at 64 px)",
+        per_task={"grasping": 52, "transport": 52, "tracking": 26},
+        per_category={"navigation": 208},
     ),
     "usim_smoke": Preset(
         "one short episode of one task per category, for tests",
