@@ -84,6 +84,9 @@ class OfflineConfig:
     cap: bool = True  # also report the CAP target error when the policy has a CAP head
     device: str = "cpu"
     num_workers: int = 0
+    # decoded frames from <data.root>/.frame_cache (u0/training/frame_cache.py) instead of decoding video:
+    # auto = when training already built one for this dataset; true = build it if missing; false = decode
+    frame_cache: str = "auto"
 
 
 @dataclass

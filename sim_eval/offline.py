@@ -12,6 +12,11 @@ family, the number to compare OpenVLA with the chunk models) and **chunk APE** o
 horizon (16 steps for U0/GR00T/pi0.5, 1 for OpenVLA), which is what the paper's Table III prints. sim_eval
 adds the CAP target error when the policy has a CAP head (a second pass over the same frames;
 ``cap=false`` skips it), and writes both tables.
+
+Both passes read the camera frames from the dataset's decoded-frame cache when training has built one
+(``frame_cache=auto``): the frames are bit-identical to the decoder's, so the numbers do not change, but
+decoding video twice for every test frame dominated the stage (on a 910-episode study dataset, ~34K test
+frames at stride 2, it took ~20 min of the 2-core machine).
 """
 
 from __future__ import annotations
@@ -21,7 +26,8 @@ import math
 import sys
 import time
 from collections import defaultdict
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +43,44 @@ TARGET_KEY = "observation.target_pose"
 
 def _wrap(angle: torch.Tensor) -> torch.Tensor:
     return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi
+
+
+FRAME_CACHE_MODES = ("auto", "true", "false")
+
+
+def use_frame_cache(root: str | Path, mode: str | bool) -> bool:
+    """``frame_cache`` option -> whether to read the cache: ``auto`` only when one exists already (building
+    one decodes the whole dataset, train split included, which costs more than the test split alone)."""
+    mode = str(mode).lower()
+    if mode not in FRAME_CACHE_MODES:
+        raise ConfigError(f"frame_cache={mode!r} is unknown; valid: {', '.join(FRAME_CACHE_MODES)}")
+    from u0.training.frame_cache import CACHE_DIR, INDEX
+
+    return mode == "true" or (mode == "auto" and (Path(root) / CACHE_DIR / INDEX).is_file())
+
+
+@contextmanager
+def frame_cached_datasets(enabled: bool) -> Iterator[None]:
+    """While active, the datasets that ``u0.ape.offline_ape`` and ``cap_errors`` open read their frames
+    from the cache (``attach_frame_cache``: rebuilt first if the videos changed). u0's APE opens its own
+    dataset, so its ``open_dataset`` is swapped for the span of the call and restored after it."""
+    if not enabled:
+        yield
+        return
+    import u0.ape
+    import u0.training.data
+    from u0.training.frame_cache import attach_frame_cache
+
+    plain = u0.training.data.open_dataset
+
+    def cached(*args, **kwargs):
+        return attach_frame_cache(plain(*args, **kwargs))
+
+    u0.ape.open_dataset = u0.training.data.open_dataset = cached
+    try:
+        yield
+    finally:
+        u0.ape.open_dataset = u0.training.data.open_dataset = plain
 
 
 def _has_cap(policy: Any) -> bool:
@@ -112,6 +156,7 @@ def evaluate_offline(
     seed: int = 0,
     cap: bool = True,
     video_backend: str = "pyav",
+    frame_cache: str | bool = "auto",
 ) -> dict[str, Any]:
     """APE (``u0.ape.offline_ape``, the one implementation) plus the CAP error when the policy has CAP."""
     from u0.ape import offline_ape
@@ -131,12 +176,16 @@ def evaluate_offline(
         num_workers=num_workers,
         video_backend=video_backend,
     )
-    ape = offline_ape(policy, root, **common)
+    cached = use_frame_cache(root, frame_cache)
+    with frame_cached_datasets(cached):
+        ape = offline_ape(policy, root, **common)
+        errors = cap_errors(policy, root, **common) if cap and _has_cap(policy) else None
     frames = ape["frames"]
     first = ape["first_action"]
     result: dict[str, Any] = {
         "split": split,
         "frames": int(sum(frames.values())),
+        "frame_cache": cached,
         "horizon": int(ape["horizon"]),
         "has_cap": False,
         "by_category": {
@@ -154,8 +203,7 @@ def evaluate_offline(
             "frames": int(sum(frames.values())),
         },
     }
-    if cap and _has_cap(policy):
-        errors = cap_errors(policy, root, **common)
+    if errors is not None:
         result["has_cap"] = True
         for group, values in errors.items():
             target = result["overall"] if group == "overall" else result["by_category"].setdefault(group, {})
@@ -219,6 +267,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             frame_stride=cfg.frame_stride,
             num_workers=cfg.num_workers,
             cap=cfg.cap,
+            frame_cache=cfg.frame_cache,
         )
     except (ConfigError, KeyError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)

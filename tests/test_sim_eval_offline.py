@@ -98,3 +98,39 @@ def test_split_stats_come_from_the_train_episodes_only(synth):
         assert int(np.asarray(train[key]["count"]).item()) == 24
     full = dataset_stats(synth)  # stats.json spans the test episodes too: the two differ
     assert not np.allclose(full["observation.state"]["max"], train["observation.state"]["max"])
+
+
+def test_frame_cache_gives_the_decoders_numbers(tmp_path):
+    """The cached path changes speed only: the real tiny U0's APE and CAP error are the same numbers as with
+    video decoding; ``auto`` decodes until a cache exists and then reads it."""
+    import shutil
+
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from sim_eval.offline import use_frame_cache
+    from sim_eval.testing import tiny_u0_checkpoint
+    from u0.testing import write_synthetic_dataset
+    from u0.training.frame_cache import CACHE_DIR
+
+    root = tmp_path / "ds"
+    write_synthetic_dataset(root, num_episodes=4, episode_length=12, image_size=16, test_episodes=(2, 3))
+    tiny = tiny_u0_checkpoint(tmp_path / "ck", LeRobotDataset("usim/ds", root=root).meta.stats)
+    decoded = evaluate_offline(tiny, root, max_frames=10, frame_cache="auto")
+    assert not decoded.pop("frame_cache") and not (root / CACHE_DIR).exists()
+    built = evaluate_offline(tiny, root, max_frames=10, frame_cache="true")
+    assert built.pop("frame_cache") and (root / CACHE_DIR).is_dir()
+    reused = evaluate_offline(tiny, root, max_frames=10, frame_cache="auto")
+    assert reused.pop("frame_cache")
+    for res in (decoded, built, reused):
+        res.pop("wall_s")
+    assert built == decoded and reused == decoded and decoded["has_cap"]
+    for npy in (root / CACHE_DIR).glob("*.npy"):  # blank the cached frames: the cached path must read them
+        frames = np.load(npy, mmap_mode="r+")
+        frames[:] = 0
+        frames.flush()
+    blanked = evaluate_offline(tiny, root, max_frames=10, frame_cache="auto")
+    assert blanked["overall"]["ape"] != decoded["overall"]["ape"]
+    assert not evaluate_offline(tiny, root, max_frames=2, frame_cache="false")["frame_cache"]
+    with pytest.raises(Exception, match="frame_cache='maybe' is unknown; valid: auto, true, false"):
+        use_frame_cache(root, "maybe")
+    shutil.rmtree(root / CACHE_DIR)
