@@ -53,7 +53,7 @@ def test_presets_have_the_papers_distribution():
     for task, n in cpu.items():
         cpu_cat[catalogue[task].category] = cpu_cat.get(catalogue[task].category, 0) + n
     # the paper's category shares (68.6 / 22.9 / 5.7 / 2.9 %) within a percentage point, all twenty tasks
-    assert set(cpu) == set(full) and sum(cpu.values()) == 910
+    assert set(cpu) == set(full) and sum(cpu.values()) == 1138
     for cat, n in cpu_cat.items():
         assert abs(n / sum(cpu.values()) - by_cat[cat] / 2275) < 0.01, cat
     smoke_cfg = parse_overrides(["preset=usim_smoke", "source=fake"])

@@ -6,11 +6,11 @@ name: cpu
 seed: 0
 image_size: 64                 # camera images (collection and evaluation alike)
 collect:                       # python -m usim.collect
-  preset: usim_cpu             # 910 episodes over all twenty tasks in the paper's category shares
+  preset: usim_cpu             # 1138 episodes over all twenty tasks in the paper's category shares
   tasks: null                  # null = all of the preset's
   episodes: null               # null = the preset's quotas
   max_duration_s: null
-  test_fraction: 0.23          # share of each task's episodes held out (offline APE)
+  test_fraction: 0.1           # share of each task's episodes held out (offline APE): ~110 episodes, ~37K frames
 models:                        # recipes/recipe/<name>.yaml or recipes/lerobot/<name>.yaml, in this order
   - u0_tiny
   - u0_tiny_no_cap

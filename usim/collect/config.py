@@ -65,9 +65,9 @@ PRESETS: dict[str, Preset] = {
         per_category={"navigation": 26},
     ),
     "usim_cpu": Preset(
-        "the paper's shape at 40% for a 2-core study (910 episodes, ~300K frames at 64 px)",
-        per_task={"grasping": 52, "transport": 52, "tracking": 26},
-        per_category={"navigation": 208},
+        "the paper's shape at 50% for a 2-core study (1138 episodes, ~375K frames at 64 px)",
+        per_task={"grasping": 65, "transport": 65, "tracking": 33},
+        per_category={"navigation": 260},
     ),
     "usim_smoke": Preset(
         "one short episode of one task per category, for tests",

@@ -76,6 +76,10 @@ def merge(
         aggr_repo_id=DATASET_REPO_ID,
         roots=[segment_dirs[s] / s for s in segments],
         aggr_root=tmp,
+        # one file per segment: appending re-reads and rewrites the growing mp4/parquet for every segment
+        # (quadratic; 11 of the 910-episode collection's 30 min). Readers index files per episode anyway.
+        concatenate_videos=False,
+        concatenate_data=False,
     )
     meta = LeRobotDatasetMetadata(DATASET_REPO_ID, root=tmp)
     if meta.total_episodes != len(kept):
