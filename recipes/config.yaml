@@ -29,6 +29,8 @@ data:
   worker_start_method: forkserver   # never fork after decoding video in the main process
   cache_items: false           # keep decoded items in memory (small datasets read many times)
   frame_cache: false           # decode each camera once into a uint8 memmap (u0/training/frame_cache.py)
+  balance_by: null             # an episode field of meta/usim_episodes.jsonl (task_id, category): sample its groups evenly
+  balance_power: 1.0           # group mass ~ frames^(1 - power): 1 = every group equally, 0 = every frame equally
 
 train:
   steps: 1000

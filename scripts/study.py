@@ -176,7 +176,10 @@ def _files_digest(paths: list[Path]) -> str:
     h = hashlib.sha256()
     for path in paths:
         h.update(str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path.name).encode())
-        h.update(path.read_bytes())
+        if path.suffix == ".yaml":  # what the file says, not how: a comment edit keeps the fingerprint
+            h.update(json.dumps(OmegaConf.to_container(OmegaConf.load(path)), sort_keys=True).encode())
+        else:
+            h.update(path.read_bytes())
     return h.hexdigest()[:12]
 
 

@@ -26,8 +26,7 @@ import math
 import sys
 import time
 from collections import defaultdict
-from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -59,30 +58,6 @@ def use_frame_cache(root: str | Path, mode: str | bool) -> bool:
     return mode == "true" or (mode == "auto" and (Path(root) / CACHE_DIR / INDEX).is_file())
 
 
-@contextmanager
-def frame_cached_datasets(enabled: bool) -> Iterator[None]:
-    """While active, the datasets that ``u0.ape.offline_ape`` and ``cap_errors`` open read their frames
-    from the cache (``attach_frame_cache``: rebuilt first if the videos changed). u0's APE opens its own
-    dataset, so its ``open_dataset`` is swapped for the span of the call and restored after it."""
-    if not enabled:
-        yield
-        return
-    import u0.ape
-    import u0.training.data
-    from u0.training.frame_cache import attach_frame_cache
-
-    plain = u0.training.data.open_dataset
-
-    def cached(*args, **kwargs):
-        return attach_frame_cache(plain(*args, **kwargs))
-
-    u0.ape.open_dataset = u0.training.data.open_dataset = cached
-    try:
-        yield
-    finally:
-        u0.ape.open_dataset = u0.training.data.open_dataset = plain
-
-
 def _has_cap(policy: Any) -> bool:
     sample = getattr(policy, "sample_actions", None)
     return (
@@ -103,6 +78,7 @@ def cap_errors(
     seed: int = 0,
     num_workers: int = 0,
     video_backend: str = "pyav",
+    frame_cache: bool = False,
 ) -> dict[str, dict[str, float]]:
     """CAP target error per category and overall, on the same frames as ``u0.ape.offline_ape``.
 
@@ -113,6 +89,10 @@ def cap_errors(
 
     root = Path(root)
     ds = open_dataset(root, policy, split=None, episodes=read_split(root, split), video_backend=video_backend)
+    if frame_cache:
+        from u0.training.frame_cache import attach_frame_cache
+
+        attach_frame_cache(ds)
     indices = list(range(0, len(ds), frame_stride))[: max_frames or None]
     loader = torch.utils.data.DataLoader(
         torch.utils.data.Subset(ds, indices),
@@ -175,17 +155,16 @@ def evaluate_offline(
         seed=seed,
         num_workers=num_workers,
         video_backend=video_backend,
+        frame_cache=use_frame_cache(root, frame_cache),
     )
-    cached = use_frame_cache(root, frame_cache)
-    with frame_cached_datasets(cached):
-        ape = offline_ape(policy, root, **common)
-        errors = cap_errors(policy, root, **common) if cap and _has_cap(policy) else None
+    ape = offline_ape(policy, root, **common)
+    errors = cap_errors(policy, root, **common) if cap and _has_cap(policy) else None
     frames = ape["frames"]
     first = ape["first_action"]
     result: dict[str, Any] = {
         "split": split,
         "frames": int(sum(frames.values())),
-        "frame_cache": cached,
+        "frame_cache": common["frame_cache"],
         "horizon": int(ape["horizon"]),
         "has_cap": False,
         "by_category": {

@@ -383,7 +383,11 @@ def test_a_changed_recipe_or_parent_recipe_trains_a_new_model(tmp_path, monkeypa
     monkeypatch.setattr(study, "RECIPES", recipes)
     before = {m: study.model_fingerprint(m) for m in ("u0_tiny", "groot_n15_tiny", "pi05_tiny")}
     with open(recipes / "u0_tiny.yaml", "a") as f:
-        f.write("\n# an edit\n")
+        f.write("\n# a comment changes no weight\n")
+    assert {m: study.model_fingerprint(m) for m in before} == before
+    text = (recipes / "u0_tiny.yaml").read_text()
+    assert "  lr: 3.0e-4\n" in text
+    (recipes / "u0_tiny.yaml").write_text(text.replace("  lr: 3.0e-4\n", "  lr: 2.0e-4\n", 1))
     after = {m: study.model_fingerprint(m) for m in before}
     assert after["u0_tiny"] != before["u0_tiny"]
     assert after["groot_n15_tiny"] != before["groot_n15_tiny"]  # inherits u0_tiny via u0_tiny_no_cap

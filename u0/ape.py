@@ -37,12 +37,17 @@ def offline_ape(
     num_workers: int = 0,
     video_backend: str = "pyav",
     episodes: list[int] | None = None,
+    frame_cache: bool = False,
 ) -> dict:
     """{"per_category": {cat: ape}, "overall": ape, "frames": {cat: n}, "split": split, "horizon": H,
     "first_action": {"per_category": ..., "overall": ...}} (see the module docstring for the two horizons)."""
     root = Path(root)
     episodes = episodes if episodes is not None else read_split(root, split)
     ds = open_dataset(root, policy, split=None, episodes=episodes, video_backend=video_backend)
+    if frame_cache:  # the decoded-frame cache training built (bit-identical frames, no second decode)
+        from u0.training.frame_cache import attach_frame_cache
+
+        attach_frame_cache(ds)
     indices = list(range(0, len(ds), frame_stride))
     if max_frames is not None:
         indices = indices[:max_frames]

@@ -11,7 +11,7 @@ train:
   augment:                 # OpenVLA's image_aug: random crop of 90 % area (95 % side) + colour jitter
     # Off at CPU scale (on at paper scale): from random init it kept the vision tower from learning.
     # u0_tiny, 2000 x 16 samples: images moved the action 0.008 with it, 0.076 without; GotoChargeStation
-    # 0/8 with it, 5/7+ without (docs/study/levers.md). `train.augment.enabled=true` restores it.
+    # 0/8 with it, 6/8 without (docs/study/levers.md). `train.augment.enabled=true` restores it.
     enabled: false
     crop_scale: 0.949
     brightness: 0.2

@@ -10,7 +10,7 @@ train:
   augment:                 # GR00T N1.5's / the authors' data config: random crop 95 % + colour jitter
     # Off at CPU scale (on at paper scale): from random init it kept the vision tower from learning.
     # u0_tiny, 2000 x 16 samples: images moved the action 0.008 with it, 0.076 without; GotoChargeStation
-    # 0/8 with it, 5/7+ without (docs/study/levers.md). `train.augment.enabled=true` restores it.
+    # 0/8 with it, 6/8 without (docs/study/levers.md). `train.augment.enabled=true` restores it.
     enabled: false
     crop_scale: 0.95
     brightness: 0.3

@@ -20,9 +20,12 @@ models:                        # recipes/recipe/<name>.yaml or recipes/lerobot/<
   - openvla_oft_tiny
   - lerobot_act                # recipes/lerobot/lerobot_act.yaml: lerobot-train --policy.type=act
 train:                         # the same budget for every model: steps x batch_size samples seen
-  steps: 10000
+  steps: 14000                 # 224,000 samples: ~53 min of u0_tiny at the measured 70.8 samples/s
   batch_size: 16
-  overrides: []                # extra train.py key=value for every model (e.g. train.ema=0.999)
+  # extra train.py key=value for every model (e.g. train.ema=0.999). Every task is drawn equally often
+  # (u0/training/loop.py make_sampler): a navigation task gets 5 % of the samples, not its 3.9 % of the
+  # frames (lerobot-train has no such sampler: the ACT row samples frames uniformly).
+  overrides: [data.balance_by=task_id]
   per_model: {}                # recipe -> extra key=value (a lever tried on one model)
 budget:                        # offline APE + closed-loop SR at fractions of one model's budget
   model: u0_tiny

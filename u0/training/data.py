@@ -225,6 +225,50 @@ class EpochShuffleSampler(Sampler[int]):
         return self.size
 
 
+class BalancedEpochSampler(EpochShuffleSampler):
+    """``size`` draws per epoch, with replacement, frame ``i`` with probability ``weights[i]``; like the
+    uniform sampler, the draw depends only on ``(seed, epoch)``, so a resumed run sees the same batches."""
+
+    def __init__(self, weights: np.ndarray, seed: int = 0):
+        super().__init__(len(weights), seed)
+        self.weights = torch.as_tensor(np.asarray(weights, dtype=np.float64))
+
+    def __iter__(self) -> Iterator[int]:
+        g = torch.Generator().manual_seed(self.seed * 100_003 + self.epoch)
+        return iter(torch.multinomial(self.weights, self.size, replacement=True, generator=g).tolist())
+
+
+def balance_weights(groups: Sequence, power: float = 1.0) -> np.ndarray:
+    """Per-frame sampling probabilities that give each group a mass proportional to ``frames ** (1 -
+    power)``: ``power=1`` samples every group equally often, ``power=0`` every frame (the uniform sampler),
+    in between the temperature sampling of multi-task training. Frames within a group stay uniform."""
+    if not 0.0 <= power <= 1.0:
+        raise ValueError(f"data.balance_power must be in [0, 1], got {power}")
+    _, inverse, counts = np.unique(np.asarray(groups, dtype=str), return_inverse=True, return_counts=True)
+    w = counts[inverse].astype(np.float64) ** -power
+    return w / w.sum()
+
+
+def frame_groups(dataset, root: str | Path, key: str) -> list[str]:
+    """The ``key`` of each frame's episode record in ``meta/usim_episodes.jsonl`` (``task_id``,
+    ``category``, ``scene`` ...), in the dataset's index order."""
+    records = read_episode_meta(root)
+    if not records:
+        raise DatasetError(f"data.balance_by={key!r} needs {Path(root) / EPISODES_FILE}, which is absent")
+    keys = sorted({k for r in records.values() for k in r})
+    episodes = dataset.hf_dataset.select_columns(["episode_index"]).with_format("numpy")["episode_index"]
+    by_episode = {}
+    for ep in np.unique(episodes).tolist():
+        record = records.get(int(ep))
+        if record is None or key not in record:
+            raise DatasetError(
+                f"data.balance_by={key!r}: episode {ep} has no such field in {Path(root) / EPISODES_FILE}; "
+                f"its records have {keys}"
+            )
+        by_episode[int(ep)] = str(record[key])
+    return [by_episode[int(ep)] for ep in episodes]
+
+
 class CachedDataset(torch.utils.data.Dataset):
     """Memoises decoded items (``data.cache_items=true``): for small datasets that are read many times
     (tests, overfitting checks), decode each frame once instead of every epoch."""

@@ -15,12 +15,20 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
 from u0 import registry
 from u0.training.checkpoint import last_checkpoint, load_checkpoint, save_checkpoint, trim_metrics
-from u0.training.data import CachedDataset, EpochShuffleSampler, open_dataset
+from u0.training.data import (
+    BalancedEpochSampler,
+    CachedDataset,
+    EpochShuffleSampler,
+    balance_weights,
+    frame_groups,
+    open_dataset,
+)
 
 
 class NonFiniteLossError(FloatingPointError):
@@ -33,6 +41,26 @@ def resolve_mixed_precision(value: str) -> str:
     if torch.cuda.is_available():
         return "bf16" if torch.cuda.is_bf16_supported() else "fp16"
     return "no"
+
+
+def make_sampler(cfg, dataset, main: bool = True) -> EpochShuffleSampler:
+    """Uniform over frames, or (``data.balance_by=<episode field>``) balanced over groups of episodes:
+    with the paper's shares a navigation task holds 3.9 % of the frames, 5 % when every task is sampled
+    equally (docs/study/levers.md)."""
+    key = cfg.data.get("balance_by")
+    if not key:
+        return EpochShuffleSampler(len(dataset), seed=cfg.seed)
+    base = getattr(dataset, "dataset", dataset)  # CachedDataset wraps the LeRobotDataset
+    groups = frame_groups(base, cfg.data.root, str(key))
+    weights = balance_weights(groups, float(cfg.data.get("balance_power", 1.0)))
+    if main:
+        _, inverse = np.unique(np.asarray(groups, dtype=str), return_inverse=True)
+        mass = np.bincount(inverse, weights=weights)
+        print(
+            f"sampling balanced by {key}: {len(mass)} groups, "
+            f"{mass.min():.3f}-{mass.max():.3f} of the draws each"
+        )
+    return BalancedEpochSampler(weights, seed=cfg.seed)
 
 
 def build_policy(policy_cfg: dict[str, Any], stats: dict):
@@ -197,7 +225,7 @@ def train(cfg: DictConfig) -> Path:
     per_device = tcfg.batch_size // (accelerator.num_processes * tcfg.gradient_accumulation_steps)
     if per_device < 1:
         raise ValueError(f"train.batch_size={tcfg.batch_size} is smaller than the number of processes")
-    sampler = EpochShuffleSampler(len(dataset), seed=cfg.seed)
+    sampler = make_sampler(cfg, dataset, main)
     workers = int(cfg.data.num_workers)
     loader = torch.utils.data.DataLoader(
         dataset,
