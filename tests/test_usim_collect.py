@@ -108,8 +108,12 @@ def test_collect_writes_a_complete_dataset(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     out = tmp_path / "ds"
-    result = _run(out, "episodes=3", "max_duration_s=2.0", "test_fraction=0.34")
+    result = _run(out, "episodes=3", "max_duration_s=2.0", "test_fraction=0.34", "segment_episodes=2")
     assert result.merged and len(result.kept) == 6
+    # merged by copy: one file per segment and camera (lerobot's default re-appends every segment to one
+    # growing file, quadratic in the segments); the loader pass below decodes every frame across them
+    for key in ("observation.images.ego", "observation.images.wrist"):
+        assert len(list((out / "videos" / key).rglob("*.mp4"))) == 3, key
 
     info = json.loads((out / "meta" / "info.json").read_text())
     assert info["fps"] == 10 and info["total_episodes"] == 6
