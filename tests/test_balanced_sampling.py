@@ -54,6 +54,13 @@ def test_group_masses_follow_the_power():
         assert np.ptp(w[:90]) == 0 and np.ptp(w[90:]) == 0  # uniform within a group
     with pytest.raises(ValueError, match=r"balance_power must be in \[0, 1\]"):
         balance_weights(groups, 1.5)
+    # a group weight multiplies the balanced mass: nav 3 : grasp 1
+    w = balance_weights(groups, 1.0, {"nav": 3})
+    assert w[:90].sum() == pytest.approx(0.75) and np.ptp(w[:90]) == 0
+    with pytest.raises(ValueError, match=r"the groups are \['grasp', 'nav'\]"):
+        balance_weights(groups, 1.0, {"navigation": 2})
+    with pytest.raises(ValueError, match="weight > 0"):
+        balance_weights(groups, 1.0, {"nav": 0})
 
 
 def test_sampler_draws_the_weights_and_depends_only_on_seed_and_epoch():
@@ -94,6 +101,9 @@ def test_frame_groups_read_each_frames_episode_record(dataset):
         assert sampler.weights[torch.as_tensor(groups == cat)].sum().item() == pytest.approx(
             1 / len(set(expected))
         )
+    cfg.data.group_weights = {"navigation": 3}  # from the recipe: 3 of the 6 parts go to navigation
+    sampler = make_sampler(cfg, ds)
+    assert sampler.weights[torch.as_tensor(groups == "navigation")].sum().item() == pytest.approx(0.5)
 
 
 def test_balanced_training_resumes_exactly(dataset, tmp_path):

@@ -238,14 +238,26 @@ class BalancedEpochSampler(EpochShuffleSampler):
         return iter(torch.multinomial(self.weights, self.size, replacement=True, generator=g).tolist())
 
 
-def balance_weights(groups: Sequence, power: float = 1.0) -> np.ndarray:
+def balance_weights(
+    groups: Sequence, power: float = 1.0, group_weights: dict[str, float] | None = None
+) -> np.ndarray:
     """Per-frame sampling probabilities that give each group a mass proportional to ``frames ** (1 -
     power)``: ``power=1`` samples every group equally often, ``power=0`` every frame (the uniform sampler),
-    in between the temperature sampling of multi-task training. Frames within a group stay uniform."""
+    in between the temperature sampling of multi-task training. ``group_weights`` then multiplies a
+    group's mass (``{"navigation": 2}`` draws navigation twice as often as a group of weight 1). Frames
+    within a group stay uniform."""
     if not 0.0 <= power <= 1.0:
         raise ValueError(f"data.balance_power must be in [0, 1], got {power}")
-    _, inverse, counts = np.unique(np.asarray(groups, dtype=str), return_inverse=True, return_counts=True)
-    w = counts[inverse].astype(np.float64) ** -power
+    names, inverse, counts = np.unique(np.asarray(groups, dtype=str), return_inverse=True, return_counts=True)
+    factor = np.ones(len(names))
+    for name, weight in (group_weights or {}).items():
+        if str(name) not in names or not float(weight) > 0:
+            raise ValueError(
+                f"data.group_weights: {name!r}={weight} needs a group of the data and a weight > 0; "
+                f"the groups are {names.tolist()}"
+            )
+        factor[names.tolist().index(str(name))] = float(weight)
+    w = counts[inverse].astype(np.float64) ** -power * factor[inverse]
     return w / w.sum()
 
 

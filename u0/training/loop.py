@@ -52,7 +52,10 @@ def make_sampler(cfg, dataset, main: bool = True) -> EpochShuffleSampler:
         return EpochShuffleSampler(len(dataset), seed=cfg.seed)
     base = getattr(dataset, "dataset", dataset)  # CachedDataset wraps the LeRobotDataset
     groups = frame_groups(base, cfg.data.root, str(key))
-    weights = balance_weights(groups, float(cfg.data.get("balance_power", 1.0)))
+    group_weights = cfg.data.get("group_weights") or {}
+    if isinstance(group_weights, DictConfig):
+        group_weights = OmegaConf.to_container(group_weights)
+    weights = balance_weights(groups, float(cfg.data.get("balance_power", 1.0)), group_weights)
     if main:
         _, inverse = np.unique(np.asarray(groups, dtype=str), return_inverse=True)
         mass = np.bincount(inverse, weights=weights)
