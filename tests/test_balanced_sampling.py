@@ -7,7 +7,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from u0.testing import compose_recipe, write_synthetic_dataset
+from u0.testing import FAST_TRAIN, compose_recipe, write_synthetic_dataset
 from u0.training.data import (
     BalancedEpochSampler,
     DatasetError,
@@ -18,15 +18,8 @@ from u0.training.data import (
 )
 from u0.training.loop import build_policy, make_sampler, train
 
-FAST = [
-    "data.num_workers=0",
-    "data.cache_items=true",
-    "logger=none",
-    "train.progress=false",
-    "train.batch_size=8",
-    "train.log_every=1",
-    "eval.enabled=false",
-]
+FAST = [*FAST_TRAIN, "eval.enabled=false"]
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
@@ -35,14 +28,6 @@ def dataset(tmp_path_factory):
     # twice, transport and tracking once; episode 6 is the test split
     root = tmp_path_factory.mktemp("baldata") / "usim"
     return write_synthetic_dataset(root, num_episodes=7, episode_length=12, image_size=32, test_episodes=(6,))
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
 
 
 def test_group_masses_follow_the_power():

@@ -8,33 +8,17 @@ import torch
 
 from u0 import load_policy, registry
 from u0.policy import U0Config, U0Policy
-from u0.testing import compose_recipe, write_synthetic_dataset
+from u0.testing import FAST_TRAIN, compose_recipe, write_synthetic_dataset
 from u0.training.loop import NonFiniteLossError, train
 
-FAST = [
-    "data.num_workers=0",
-    "data.cache_items=true",
-    "logger=none",
-    "train.progress=false",
-    "train.batch_size=8",
-    "train.log_every=1",
-    "eval.batch_size=16",
-]
+FAST = [*FAST_TRAIN, "eval.batch_size=16"]
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     root = tmp_path_factory.mktemp("u0data") / "usim"
     return write_synthetic_dataset(root, num_episodes=3, episode_length=16, image_size=32, test_episodes=(2,))
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """Two shared cores: one intra-op thread avoids oversubscription stalls."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
 
 
 def _run(dataset, out, *overrides, recipe="u0_tiny"):

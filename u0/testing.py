@@ -178,6 +178,17 @@ def write_synthetic_dataset(
 
 RECIPES_DIR = Path(__file__).resolve().parents[1] / "recipes"
 
+# train.py overrides for a few-step run on a synthetic dataset: no loader workers, items kept in memory,
+# no logger or progress bar, a small batch, every step logged
+FAST_TRAIN = (
+    "data.num_workers=0",
+    "data.cache_items=true",
+    "logger=none",
+    "train.progress=false",
+    "train.batch_size=8",
+    "train.log_every=1",
+)
+
 
 def compose_recipe(recipe: str, overrides: list[str] | tuple[str, ...] = ()):
     """The resolved Hydra config ``train.py recipe=<recipe> <overrides>`` would run (no app launched)."""

@@ -267,7 +267,6 @@ def frame_groups(dataset, root: str | Path, key: str) -> list[str]:
     records = read_episode_meta(root)
     if not records:
         raise DatasetError(f"data.balance_by={key!r} needs {Path(root) / EPISODES_FILE}, which is absent")
-    keys = sorted({k for r in records.values() for k in r})
     episodes = dataset.hf_dataset.select_columns(["episode_index"]).with_format("numpy")["episode_index"]
     by_episode = {}
     for ep in np.unique(episodes).tolist():
@@ -275,7 +274,7 @@ def frame_groups(dataset, root: str | Path, key: str) -> list[str]:
         if record is None or key not in record:
             raise DatasetError(
                 f"data.balance_by={key!r}: episode {ep} has no such field in {Path(root) / EPISODES_FILE}; "
-                f"its records have {keys}"
+                f"its records have {sorted({k for r in records.values() for k in r})}"
             )
         by_episode[int(ep)] = str(record[key])
     return [by_episode[int(ep)] for ep in episodes]
