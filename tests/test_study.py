@@ -451,3 +451,24 @@ def test_micro_study_with_lerobot_act(tmp_path):
     again = load_file(trained / "model.safetensors")
     assert json.loads((trained / "train_config.json").read_text())["steps"] == 20
     assert not all(torch.equal(at15[k], again[k]) for k in at15)
+
+
+def test_cpu_preset_weights_name_real_tasks():
+    """The default preset's task weights parse as train.py would read them and name registered tasks, so a
+    typo fails here, not after the half-hour collection (make_sampler would refuse it only then)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    from usim.collect.config import episode_plan, parse_overrides
+    from usim.collect.usim_source import UsimSource
+
+    cfg = study.load_study("cpu", [])
+    catalogue = UsimSource().catalogue()  # the registered tasks (no simulator is built)
+    plan = episode_plan(parse_overrides([f"preset={cfg.collect.preset}"]), catalogue)
+    parsed = OverridesParser.create().parse_overrides(list(cfg.train.overrides))
+    values = {o.key_or_group: o.value() for o in parsed}
+    assert values["data.balance_by"] == "task_id"
+    weights = values["data.group_weights"]
+    assert set(weights) <= set(plan), set(weights) - set(plan)  # every weighted task is collected
+    navigation = {t for t in plan if catalogue[t].category == "navigation"}
+    assert len(navigation) == 6 and all(weights.get(t) == 3 for t in navigation)
+    assert all(w > 0 for w in weights.values())

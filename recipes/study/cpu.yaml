@@ -22,10 +22,16 @@ models:                        # recipes/recipe/<name>.yaml or recipes/lerobot/<
 train:                         # the same budget for every model: steps x batch_size samples seen
   steps: 14000                 # 224,000 samples: ~53 min of u0_tiny at the measured 70.8 samples/s
   batch_size: 16
-  # extra train.py key=value for every model (e.g. train.ema=0.999). Every task is drawn equally often
-  # (u0/training/loop.py make_sampler): a navigation task gets 5 % of the samples, not its 3.9 % of the
-  # frames (lerobot-train has no such sampler: the ACT row samples frames uniformly).
-  overrides: [data.balance_by=task_id]
+  # extra train.py key=value for every model (e.g. train.ema=0.999). Tasks are drawn by weight, not by
+  # their share of the frames (u0/training/loop.py make_sampler): a navigation task 3, the transport and
+  # tracking tasks 2, a grasping task 1 (the twelve grasping tasks share one skill). So a navigation task
+  # gets 3/34 = 8.8 % of the samples (~19,800: the fifth sitting's probe made GotoChargeStation 4/8 at
+  # ~19,200) instead of its 3.9 % of the frames. lerobot-train has no such sampler: the ACT row samples
+  # frames uniformly.
+  overrides:
+    - data.balance_by=task_id
+    - "data.group_weights={GotoChargeStation:3,GotoWaterTower:3,InspectPipe-Pool:3,InspectPipe-Sea:3,\
+      ScanShip-Ancient:3,ScanShip-Modern:3,TransferRed-Shallow:2,FollowBoat:2}"
   per_model: {}                # recipe -> extra key=value (a lever tried on one model)
 budget:                        # offline APE + closed-loop SR at fractions of one model's budget
   model: u0_tiny
