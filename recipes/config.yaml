@@ -31,7 +31,7 @@ data:
   frame_cache: false           # decode each camera once into a uint8 memmap (u0/training/frame_cache.py)
   balance_by: null             # an episode field of meta/usim_episodes.jsonl (task_id, category): sample its groups evenly
   balance_power: 1.0           # group mass ~ frames^(1 - power): 1 = every group equally, 0 = every frame equally
-  group_weights: {}            # group -> mass multiplier after balancing, e.g. {navigation: 2} with balance_by=category
+  group_weights: null          # group -> mass multiplier after balancing, e.g. {navigation: 2} with balance_by=category
 
 train:
   steps: 1000

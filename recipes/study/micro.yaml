@@ -17,6 +17,8 @@ models: [u0_tiny, u0_tiny_no_cap]
 train:
   steps: 20
   batch_size: 4
+  # the cpu preset's weighted sampler, over this preset's two tasks (its weights name all twenty)
+  overrides: [data.balance_by=task_id, "data.group_weights={GotoChargeStation:3}"]
 budget:
   fractions: [1.0]
   trials: 1
