@@ -20,7 +20,7 @@ models:                        # recipes/recipe/<name>.yaml or recipes/lerobot/<
   - openvla_oft_tiny
   - lerobot_act                # recipes/lerobot/lerobot_act.yaml: lerobot-train --policy.type=act
 train:                         # the same budget for every model: steps x batch_size samples seen
-  steps: 14000                 # 224,000 samples: ~53 min of u0_tiny at the measured 70.8 samples/s
+  steps: 14000                 # 224,000 samples: ~53 min of u0_tiny at 70.8 samples/s (2026-12-16), ~98 at 38 (12-22)
   batch_size: 16
   # extra train.py key=value for every model (e.g. train.ema=0.999). Tasks are drawn by weight, not by
   # their share of the frames (u0/training/loop.py make_sampler): a navigation task 3, the transport and
