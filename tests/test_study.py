@@ -454,8 +454,10 @@ def test_micro_study_with_lerobot_act(tmp_path):
 
 
 def test_cpu_preset_weights_name_real_tasks():
-    """The default preset's task weights parse as train.py would read them and name registered tasks, so a
-    typo fails here, not after the half-hour collection (make_sampler would refuse it only then)."""
+    """The default preset's task weights compose into train.py's config (Hydra once refused them: the default
+    was ``{}``) and name the preset's tasks, so a typo fails here, not after the collection (make_sampler
+    would refuse it only then)."""
+    from hydra import compose, initialize_config_dir
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     from usim.collect.config import episode_plan, parse_overrides
@@ -472,3 +474,6 @@ def test_cpu_preset_weights_name_real_tasks():
     navigation = {t for t in plan if catalogue[t].category == "navigation"}
     assert len(navigation) == 6 and all(weights.get(t) == 3 for t in navigation)
     assert all(w > 0 for w in weights.values())
+    with initialize_config_dir(config_dir=str(ROOT / "recipes"), version_base=None):
+        train_cfg = compose("config", overrides=["recipe=u0_tiny", *cfg.train.overrides])
+    assert dict(train_cfg.data.group_weights) == weights and train_cfg.data.balance_by == "task_id"
