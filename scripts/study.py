@@ -27,6 +27,7 @@ import os
 import resource
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -277,21 +278,29 @@ class Study:
         return bool(self.records().get(stage, {}).get("done"))
 
     def _record(
-        self, stage: str, seconds: float, load: tuple[float, float], done: bool, cmd: str, cpu: float = 0.0
+        self,
+        stage: str,
+        seconds: float,
+        load: tuple[float, float],
+        done: bool,
+        cmd: str,
+        cpu: float = 0.0,
+        interrupted: bool = False,
     ) -> None:
         recs = self.records()
         rec = recs.setdefault(stage, {"seconds": 0.0, "sessions": []})
         rec["seconds"] += seconds
         rec["cpu_s"] = round(rec.get("cpu_s", 0.0) + cpu, 1)
-        rec["sessions"].append(
-            {
-                "seconds": round(seconds, 1),
-                "cpu_s": round(cpu, 1),  # user + system of the command and its workers: load-independent
-                "load_start": load[0],
-                "load_end": load[1],
-                "command": cmd,
-            }
-        )
+        session = {
+            "seconds": round(seconds, 1),
+            "cpu_s": round(cpu, 1),  # user + system of the command and its workers: load-independent
+            "load_start": load[0],
+            "load_end": load[1],
+            "command": cmd,
+        }
+        if interrupted:
+            session["interrupted"] = True
+        rec["sessions"].append(session)
         rec["done"] = done
         rec["finished"] = datetime.now(UTC).isoformat(timespec="seconds") if done else None
         _write_json(self.stages_file, recs, sort_keys=False)  # in the order the stages ran
@@ -333,13 +342,34 @@ class Study:
             fh.flush()
             proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
             assert proc.stdout is not None
-            for line in iter(proc.stdout.readline, b""):
-                fh.write(line.decode(errors="replace"))
-                fh.flush()
-                if self.cfg.run.echo:
-                    sys.stdout.write(line.decode(errors="replace"))
-                    sys.stdout.flush()
-            rc = proc.wait()
+            try:
+                for line in iter(proc.stdout.readline, b""):
+                    fh.write(line.decode(errors="replace"))
+                    fh.flush()
+                    if self.cfg.run.echo:
+                        sys.stdout.write(line.decode(errors="replace"))
+                        sys.stdout.flush()
+                rc = proc.wait()
+            except (KeyboardInterrupt, SystemExit):
+                # Stopped from outside (Ctrl-C, kill): stop the command too, so no orphan keeps writing, and
+                # keep this session's time, so the stage's total stays whole when it resumes.
+                proc.terminate()
+                try:
+                    proc.wait(timeout=60)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+                fh.write(f"\n[study] interrupted after {time.perf_counter() - t0:.0f} s\n")
+                self._record(
+                    stage,
+                    time.perf_counter() - t0,
+                    (load0, os.getloadavg()[0]),
+                    False,
+                    text,
+                    _children_cpu() - cpu0,
+                    interrupted=True,
+                )
+                raise
         seconds, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
         if rc != 0:
             self._record(stage, seconds, (load0, os.getloadavg()[0]), False, text, cpu)
@@ -686,8 +716,19 @@ def run_study(argv: list[str], log=print) -> Path:
     return study.dir
 
 
+def exit_on_sigterm() -> None:
+    """``kill`` raises SystemExit in the driver (Python's default would end it at once), so the running
+    stage's command is stopped with it and the session's time is recorded (``Study.run``)."""
+
+    def _stop(signum, frame):
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, _stop)
+
+
 def main() -> int:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
+    exit_on_sigterm()
     try:
         run_study(sys.argv[1:])
     except StudyError as err:

@@ -477,3 +477,42 @@ def test_cpu_preset_weights_name_real_tasks():
     with initialize_config_dir(config_dir=str(ROOT / "recipes"), version_base=None):
         train_cfg = compose("config", overrides=["recipe=u0_tiny", *cfg.train.overrides])
     assert dict(train_cfg.data.group_weights) == weights and train_cfg.data.balance_by == "task_id"
+
+
+def test_killed_driver_stops_its_command_and_keeps_the_sessions_time(tmp_path):
+    """`kill` on the driver mid-stage: the stage's command is stopped too (no orphan keeps training) and the
+    interrupted session's time is in stages.json, so the stage's total stays whole after a resume."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    pid_file = tmp_path / "child.pid"
+    child = f"import os, time; open({str(pid_file)!r}, 'w').write(str(os.getpid())); time.sleep(120)"
+    driver = (
+        f"import sys; sys.path.insert(0, {str(ROOT / 'scripts')!r}); import study; study.exit_on_sigterm(); "
+        f"s = study.Study(study.load_study('micro', []), __import__('pathlib').Path({str(tmp_path)!r}), [], "
+        f"log=lambda m: None); print(s.dir, flush=True); s.run('train/u0_tiny', ['-c', {child!r}])"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", driver], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    study_dir = Path(proc.stdout.readline().strip())
+    deadline = time.time() + 60
+    while not pid_file.exists() or not pid_file.read_text():
+        assert time.time() < deadline, "the stage's command never started"
+        time.sleep(0.1)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+    child_pid = int(pid_file.read_text())
+    time.sleep(0.2)
+    with pytest.raises(ProcessLookupError):
+        os.kill(child_pid, 0)
+    rec = json.loads((study_dir / "stages.json").read_text())["train/u0_tiny"]
+    assert rec["done"] is False and rec["finished"] is None
+    (session,) = rec["sessions"]
+    assert (
+        session["interrupted"] is True
+        and session["seconds"] >= 0.5
+        and rec["seconds"] == pytest.approx(session["seconds"], abs=0.1)
+    )
+    assert "interrupted after" in (study_dir / "logs" / "train_u0_tiny.log").read_text()
