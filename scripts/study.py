@@ -359,16 +359,10 @@ class Study:
                 except subprocess.TimeoutExpired:
                     proc.kill()
                     proc.wait()
-                fh.write(f"\n[study] interrupted after {time.perf_counter() - t0:.0f} s\n")
-                self._record(
-                    stage,
-                    time.perf_counter() - t0,
-                    (load0, os.getloadavg()[0]),
-                    False,
-                    text,
-                    _children_cpu() - cpu0,
-                    interrupted=True,
-                )
+                seconds, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
+                fh.write(f"\n[study] interrupted after {seconds:.0f} s\n")
+                load = (load0, os.getloadavg()[0])
+                self._record(stage, seconds, load, False, text, cpu, interrupted=True)
                 raise
         seconds, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
         if rc != 0:

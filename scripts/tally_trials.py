@@ -59,13 +59,13 @@ def main(argv: list[str]) -> int:
     by_task: dict[str, list[dict]] = defaultdict(list)
     for r in rows:
         by_task[r["task_id"]].append(r)
+    short = {t: len(rs) for t, rs in by_task.items() if len(rs) < expect}
+    if short:
+        raise SystemExit(f"fewer than the {expect} planned trials on disk: {short}")
     print(
         "| task | SR [Wilson 95 %] | stage reached | SPL of successes | misses ended | final distance (m) |"
     )
     print("|---|---|---|---|---|---|")
-    short = {t: len(rs) for t, rs in by_task.items() if len(rs) < expect}
-    if short:
-        raise SystemExit(f"fewer than the {expect} planned trials on disk: {short}")
     for task, rs in by_task.items():
         k = sum(bool(r["success"]) for r in rs)
         stage = sum(bool(r.get("stage_success")) for r in rs)
