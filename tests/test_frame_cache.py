@@ -41,6 +41,24 @@ def test_cached_items_equal_decoded_items_and_cache_is_reused(tmp_path):
     assert (cache / f"{keys[0]}.npy").stat().st_mtime_ns != stamp
 
 
+def test_cached_columns_equal_lerobots_query_on_an_episode_filtered_split(tmp_path):
+    """The action chunk from the in-memory columns equals lerobot's Arrow query, padding flags included,
+    when the split's episodes are not the dataset's first (relative rows differ from absolute ones)."""
+    root = write_synthetic_dataset(tmp_path / "u", num_episodes=4, episode_length=10, image_size=16,
+                                   test_episodes=(0, 2))
+    policy = build_policy(policy_config("u0_tiny"), dataset_stats(root))
+    plain = open_dataset(root, policy, split="train")
+    cached = attach_frame_cache(open_dataset(root, policy, split="train"))
+    assert type(cached._ensure_reader()._query_hf_dataset).__name__ == "CachedColumnQuery"
+    assert len(plain) == len(cached) == 20
+    for i in range(len(plain)):
+        a, b = plain[i], cached[i]
+        assert set(a) == set(b)
+        for k in ("action", "action_is_pad", "observation.state", "episode_index"):
+            assert a[k].dtype == b[k].dtype and torch.equal(a[k], b[k]), (i, k)
+    assert int(cached[0]["episode_index"]) == 1 and cached[9]["action_is_pad"].any()
+
+
 def test_training_with_the_cache_matches_decoding(tmp_path):
     root = write_synthetic_dataset(tmp_path / "u", num_episodes=3, episode_length=12, image_size=24)
     torch.set_num_threads(1)

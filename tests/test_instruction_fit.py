@@ -10,6 +10,7 @@ if an instruction's last letter is read, removing it changes the ids.
 from __future__ import annotations
 
 import itertools
+import re
 
 import pytest
 import torch
@@ -17,6 +18,7 @@ import yaml
 
 from baselines.openvla.processor_openvla import build_prompts, tokenize_prompts
 from u0.testing import policy_config
+from u0.tokenizer import WordTokenizer
 from u0.training.loop import build_policy
 from usim.tasks.base import _TASKS
 
@@ -99,3 +101,33 @@ def test_every_instruction_is_read_to_its_last_character(recipe):
             cut.append(text)
     longest = cut[-1] if cut else ""
     assert not cut, f"{recipe} cuts {len(cut)} instructions, e.g. {longest!r} ({len(longest.encode())} B)"
+
+
+def _usim_words() -> list[str]:
+    return sorted({w.lower() for t in all_instructions() for w in re.findall("[A-Za-z]+", t)})
+
+
+def test_every_usim_word_gets_its_own_word_id():
+    """u0_tiny's word tokenizer hashes words into buckets; two USIM words in one bucket would be one word
+    to the policy (e.g. the direction of a scan). Under another key three pairs collide, so it can fail."""
+    words = _usim_words()
+    assert len(words) > 100
+    ids = [WordTokenizer.word_id(w) for w in words]
+    clashes = {i for i in ids if ids.count(i) > 1}
+    assert not clashes, [w for w, i in zip(words, ids) if i in clashes]
+
+    class Unkeyed(WordTokenizer):
+        key = b""
+
+    unkeyed = [Unkeyed.word_id(w) for w in words]
+    assert len(set(unkeyed)) < len(words)
+
+
+def test_word_tokenizer_ids_are_words_digits_and_punctuation():
+    tok = WordTokenizer()
+    ids = tok.piece_ids("Hover at 12 m, then go.")
+    assert len(ids) == 9  # hover at | 1 2 | m | , | then go | .
+    assert ids[2:4] == [ord("1") + tok.offset, ord("2") + tok.offset]
+    assert tok.piece_ids("HOVER") == tok.piece_ids("hover") == ids[:1]
+    assert all(tok.vocab_size > i >= tok.offset for i in ids)
+    assert tok.piece_ids("tête") == [tok.word_id("t"), *[b + tok.offset for b in "ê".encode()], tok.word_id("te")]

@@ -37,7 +37,9 @@ policy:
   backbone:
     name: tiny
     checkpoint: null       # a GR00T-format folder with the backbone weights
-    tokenizer: null        # null = the byte tokenizer (no files needed)
+    # One id per word (u0/tokenizer.py WordTokenizer, no files): GR00T's prompt is ~70 ids instead of
+    # ~190 bytes, and the LM, the DiT's VL attention and the CAP head all run over it. null = bytes.
+    tokenizer: words
     tune_vision: true
     tune_lm: true
   sensor_encoder:

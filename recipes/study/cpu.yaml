@@ -20,18 +20,18 @@ models:                        # recipes/recipe/<name>.yaml or recipes/lerobot/<
   - openvla_oft_tiny
   - lerobot_act                # recipes/lerobot/lerobot_act.yaml: lerobot-train --policy.type=act
 train:                         # the same budget for every model: steps x batch_size samples seen
-  steps: 14000                 # 224,000 samples: ~53 min of u0_tiny at 70.8 samples/s (2026-12-16), ~98 at 38 (12-22)
+  steps: 16000                 # 256,000 samples: ~53 min of u0_tiny at the ~80 samples/s of 2026-12-22 (words)
   batch_size: 16
   # extra train.py key=value for every model (e.g. train.ema=0.999). Tasks are drawn by weight, not by
-  # their share of the frames (u0/training/loop.py make_sampler): a navigation task 3, the transport and
-  # tracking tasks 2, a grasping task 1 (the twelve grasping tasks share one skill). So a navigation task
-  # gets 3/34 = 8.8 % of the samples (~19,800: the fifth sitting's probe made GotoChargeStation 4/8 at
-  # ~19,200) instead of its 3.9 % of the frames. lerobot-train has no such sampler: the ACT row samples
-  # frames uniformly.
+  # their share of the frames (u0/training/loop.py make_sampler): a navigation task 6, the transport and
+  # tracking tasks 3, a grasping task 1 (the twelve grasping tasks share one skill). So a navigation task
+  # gets 6/54 = 11.1 % of the samples (~28,400; its 3.9 % of the frames would give ~10,000): the samples
+  # per navigation task moved navigation most (docs/study/levers.md). lerobot-train has no such sampler:
+  # the ACT row samples frames uniformly.
   overrides:
     - data.balance_by=task_id
-    - "data.group_weights={GotoChargeStation:3,GotoWaterTower:3,InspectPipe-Pool:3,InspectPipe-Sea:3,\
-      ScanShip-Ancient:3,ScanShip-Modern:3,TransferRed-Shallow:2,FollowBoat:2}"
+    - "data.group_weights={GotoChargeStation:6,GotoWaterTower:6,InspectPipe-Pool:6,InspectPipe-Sea:6,\
+      ScanShip-Ancient:6,ScanShip-Modern:6,TransferRed-Shallow:3,FollowBoat:3}"
   per_model: {}                # recipe -> extra key=value (a lever tried on one model)
 budget:                        # offline APE + closed-loop SR at fractions of one model's budget
   model: u0_tiny

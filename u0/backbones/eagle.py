@@ -24,7 +24,7 @@ from transformers import Qwen3Config, Qwen3Model, SiglipVisionConfig, SiglipVisi
 
 from u0.backbones.base import Backbone, BackboneOutput
 from u0.registry import register
-from u0.tokenizer import ByteTokenizer, make_tokenizer
+from u0.tokenizer import ByteTokenizer, WordTokenizer, make_tokenizer
 from u0.weights import Ignore, match_state, read_safetensors_folder, rename
 
 # Published sizes: SigLIP so400m-patch14-224 and Qwen3-1.7B with Eagle's added tokens (151680 ids).
@@ -98,8 +98,8 @@ class EaglePrompt:
         self.template_specials = template_specials
         self.num_cameras, self.tokens_per_image = num_cameras, tokens_per_image
         self.max_text_tokens = max_text_tokens
-        if isinstance(tokenizer, ByteTokenizer):
-            self.image_token_id = ByteTokenizer.vocab_size
+        if isinstance(tokenizer, ByteTokenizer):  # and WordTokenizer: the first id past the vocabulary
+            self.image_token_id = tokenizer.vocab_size
         else:
             self.image_token_id = tokenizer._tok.convert_tokens_to_ids(IMAGE_CONTEXT)
             if self.image_token_id is None or self.image_token_id == tokenizer._tok.unk_token_id:
@@ -128,7 +128,7 @@ class EaglePrompt:
 
     def _text(self, text: str) -> list[int]:
         if isinstance(self.tokenizer, ByteTokenizer):
-            return [b + ByteTokenizer.offset for b in text.encode("utf-8")]
+            return self.tokenizer.piece_ids(text)
         return list(self.tokenizer._tok.encode(text, add_special_tokens=False))
 
     def __call__(self, texts, max_length: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -289,4 +289,6 @@ def tiny(**kwargs) -> EagleBackbone:
     # tokens one id each, as in Eagle's vocabulary. Checkpoints from before both set 48 / False.
     kwargs.setdefault("max_text_tokens", 128)
     kwargs.setdefault("template_specials", True)
+    if kwargs.get("tokenizer") == "words":  # the LM's vocabulary grows by the word buckets
+        kwargs["text"] = {"vocab_size": WordTokenizer.vocab_size + 1, **kwargs.get("text", {})}
     return _make(TINY_VISION, TINY_TEXT, 2, **kwargs)

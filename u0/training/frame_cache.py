@@ -128,12 +128,46 @@ class CachedVideoQuery:
         return out
 
 
+class CachedColumnQuery:
+    """Stands in for ``DatasetReader._query_hf_dataset``: the delta-indexed columns (the action chunk) from
+    numpy copies made once, instead of one Arrow query per key per sample.
+
+    Why: with the frames cached, that query (~2-5 ms a sample: Arrow slicing, a features deep-copy, a
+    tensor per row) was the data path's largest cost, a third of a word-tokenized u0_tiny step. Same
+    values, dtypes and index clamping as lerobot's (the clamped absolute indices come in; the
+    episode-filtered dataset's relative rows are looked up as lerobot does).
+    """
+
+    def __init__(self, reader, keys):
+        table = reader.hf_dataset.with_format("numpy")
+        self.columns = {k: np.ascontiguousarray(np.stack(table[k])) for k in keys}
+        mapping = reader._absolute_to_relative_idx
+        if mapping is None:
+            self.rel = None
+        else:
+            self.rel = np.full(max(mapping) + 1, -1, dtype=np.int64)
+            self.rel[list(mapping)] = list(mapping.values())
+
+    def __call__(self, query_indices: dict[str, list[int]]) -> dict[str, torch.Tensor]:
+        out = {}
+        for key, q_idx in query_indices.items():
+            if key not in self.columns:
+                continue  # video keys: the frame query reads them
+            rows = np.asarray(q_idx) if self.rel is None else self.rel[q_idx]
+            out[key] = torch.from_numpy(self.columns[key][rows])
+        return out
+
+
 def attach_frame_cache(dataset, log=print):
-    """Build (once) and plug the frame cache into a ``LeRobotDataset``; returns the dataset."""
+    """Build (once) and plug the frame cache into a ``LeRobotDataset``, and read its delta-indexed columns
+    from memory (:class:`CachedColumnQuery`); returns the dataset."""
     meta = dataset.meta
     if not meta.video_keys:
         return dataset
     cache = build_frame_cache(meta, dataset.root, log=log)
     reader = dataset._ensure_reader()
+    if reader.delta_indices:
+        keys = [k for k in reader.delta_indices if k not in meta.video_keys]
+        reader._query_hf_dataset = CachedColumnQuery(reader, keys)
     reader._query_videos = CachedVideoQuery(cache, meta, bool(getattr(reader, "_return_uint8", False)))
     return dataset
