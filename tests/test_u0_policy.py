@@ -93,7 +93,10 @@ def test_no_cap_has_no_cap_parameters_or_loss():
 
 
 def test_smolvlm_backbone_plugs_in_by_recipe_override():
-    p = _tiny(overrides=["policy.backbone={name: smolvlm_tiny}"])
+    # The tiny SmolVLM's LM has the byte vocabulary: u0_tiny's word tokenizer does not fit it, and says so.
+    with pytest.raises(ValueError, match="needs 4355 ids but the LM vocab is 259.*tokenizer: byte"):
+        _tiny(overrides=["policy.backbone={name: smolvlm_tiny}"])
+    p = _tiny(overrides=["policy.backbone={name: smolvlm_tiny, tokenizer: byte}"])
     assert type(p.backbone).__name__ == "HFVLMBackbone"
     assert p.predict_action_chunk(synthetic_observation(0, 0), seed=0).shape == (16, 13)
 

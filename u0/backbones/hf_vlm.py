@@ -74,6 +74,12 @@ class HFVLMBackbone(Backbone):
         self.num_cameras = num_cameras
         self.max_text_tokens = max_text_tokens
         self.tokenizer = make_tokenizer(tokenizer if tokenizer is not None else checkpoint)
+        vocab = cfg.text_config.vocab_size
+        if self.tokenizer.vocab_size > vocab:
+            raise ValueError(
+                f"tokenizer {tokenizer or checkpoint or 'byte'!r} needs {self.tokenizer.vocab_size} ids but "
+                f"the LM vocab is {vocab}; pick a tokenizer that fits (e.g. tokenizer: byte)"
+            )
         self.set_trainable(tune_vision, tune_lm)
 
     def vision_modules(self):

@@ -128,6 +128,15 @@ class CachedVideoQuery:
         return out
 
 
+def _column(hf_dataset, key: str) -> np.ndarray:
+    """One fixed-length list column as an (rows, dim) array, straight from Arrow: seconds for 341K rows,
+    where stacking the datasets ``Column`` row by row takes minutes."""
+    if getattr(hf_dataset, "_indices", None) is not None:  # a selected view: rows are not the table's
+        return np.stack(hf_dataset.with_format("numpy")[key])
+    col = hf_dataset.data.column(key).combine_chunks()
+    return col.flatten().to_numpy(zero_copy_only=False).reshape(len(col), -1)
+
+
 class CachedColumnQuery:
     """Stands in for ``DatasetReader._query_hf_dataset``: the delta-indexed columns (the action chunk) from
     numpy copies made once, instead of one Arrow query per key per sample.
@@ -139,8 +148,7 @@ class CachedColumnQuery:
     """
 
     def __init__(self, reader, keys):
-        table = reader.hf_dataset.with_format("numpy")
-        self.columns = {k: np.ascontiguousarray(np.stack(table[k])) for k in keys}
+        self.columns = {k: _column(reader.hf_dataset, k) for k in keys}
         mapping = reader._absolute_to_relative_idx
         if mapping is None:
             self.rel = None
