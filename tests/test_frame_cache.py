@@ -44,8 +44,9 @@ def test_cached_items_equal_decoded_items_and_cache_is_reused(tmp_path):
 def test_cached_columns_equal_lerobots_query_on_an_episode_filtered_split(tmp_path):
     """The action chunk from the in-memory columns equals lerobot's Arrow query, padding flags included,
     when the split's episodes are not the dataset's first (relative rows differ from absolute ones)."""
-    root = write_synthetic_dataset(tmp_path / "u", num_episodes=4, episode_length=10, image_size=16,
-                                   test_episodes=(0, 2))
+    root = write_synthetic_dataset(
+        tmp_path / "u", num_episodes=4, episode_length=10, image_size=16, test_episodes=(0, 2)
+    )
     policy = build_policy(policy_config("u0_tiny"), dataset_stats(root))
     plain = open_dataset(root, policy, split="train")
     cached = attach_frame_cache(open_dataset(root, policy, split="train"))

@@ -130,4 +130,5 @@ def test_word_tokenizer_ids_are_words_digits_and_punctuation():
     assert ids[2:4] == [ord("1") + tok.offset, ord("2") + tok.offset]
     assert tok.piece_ids("HOVER") == tok.piece_ids("hover") == ids[:1]
     assert all(tok.vocab_size > i >= tok.offset for i in ids)
-    assert tok.piece_ids("tête") == [tok.word_id("t"), *[b + tok.offset for b in "ê".encode()], tok.word_id("te")]
+    accent = [b + tok.offset for b in "ê".encode()]  # a non-ASCII letter keeps its bytes
+    assert tok.piece_ids("tête") == [tok.word_id("t"), *accent, tok.word_id("te")]

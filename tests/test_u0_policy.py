@@ -172,7 +172,7 @@ def test_groot_checkpoint_folder_initialises_backbone_and_action_head(tmp_path, 
         overrides=[
             f"policy.backbone.checkpoint={folder}",
             f"policy.action_head_checkpoint={folder}",
-            "policy.backbone.tokenizer=byte",
+            "policy.backbone.tokenizer=words",
         ]
     )
     for name, value in tiny.state_dict().items():
@@ -181,12 +181,12 @@ def test_groot_checkpoint_folder_initialises_backbone_and_action_head(tmp_path, 
     broken.mkdir()
     save_file({k: v for k, v in state.items() if "layers.1." not in k}, str(broken / "model.safetensors"))
     with pytest.raises(LayoutMismatchError, match=r"27 missing: vision_model\.encoder\.layers\.1\."):
-        _tiny(overrides=[f"policy.backbone.checkpoint={broken}", "policy.backbone.tokenizer=byte"])
+        _tiny(overrides=[f"policy.backbone.checkpoint={broken}", "policy.backbone.tokenizer=words"])
     extra = tmp_path / "extra"
     extra.mkdir()
     save_file({**state, "action_head.new.weight": torch.zeros(2)}, str(extra / "model.safetensors"))
     with pytest.raises(LayoutMismatchError, match=r"1 unexpected: action_expert\.new\.weight"):
-        _tiny(overrides=[f"policy.action_head_checkpoint={extra}", "policy.backbone.tokenizer=byte"])
+        _tiny(overrides=[f"policy.action_head_checkpoint={extra}", "policy.backbone.tokenizer=words"])
 
 
 def test_hidden_state_dims_are_never_read_and_out_of_range_ones_refused():
