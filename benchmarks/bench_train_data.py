@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_train_data.py --data outputs/study/data-<hash> [--recipe u0_tiny]
         [--steps 30] [--threads 1] [--workers 0] [--png docs/study/speed.png]
+        [--override policy.backbone.tokenizer=byte ...]   # recipe overrides, e.g. the tokenizer before
 
 Each mode runs the same training steps (batch 16, AdamW) of the recipe's policy on the dataset's train
 split through a DataLoader, as train.py does: ``decode`` (lerobot's pyav decoding per sample),
@@ -57,6 +58,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--workers", type=int, default=0)
     ap.add_argument("--png", default="")
+    ap.add_argument("--override", action="append", default=[], help="recipe key=value (repeatable)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -67,7 +69,7 @@ def main() -> None:
 
     tmp = tempfile.TemporaryDirectory()
     root = Path(args.data) if args.data else write_synthetic_dataset(Path(tmp.name) / "u", 6, 60, 64)
-    cfg = compose_recipe(args.recipe, [f"data.root={root}"])
+    cfg = compose_recipe(args.recipe, [f"data.root={root}", *args.override])
     from omegaconf import OmegaConf
 
     torch.manual_seed(0)
@@ -104,7 +106,8 @@ def main() -> None:
     load1 = os.getloadavg()[0]
     frames, size = len(decode), decode.meta.features[decode.meta.video_keys[0]]["shape"][:2]
     print(
-        f"\n{args.recipe}, batch {args.batch_size}, {args.threads} thread(s), {args.workers} loader workers, "
+        f"\n{args.recipe} {' '.join(args.override)}, batch {args.batch_size}, {args.threads} thread(s), "
+        f"{args.workers} loader workers, "
         f"{frames} train frames at {size[0]}x{size[1]}, 2 cameras; load {load0:.1f} -> {load1:.1f}; "
         f"cache build {build_s:.0f} s (0 when it existed)\n"
     )
