@@ -263,6 +263,9 @@ class Study:
         self.dir = Path(out) / f"{cfg.name}-{_digest(self.ident)}"
         self.data = Path(out) / f"data-{_digest(data_identity(cfg, sim))}"
         self.stages_file = self.dir / "stages.json"
+        # Each model's code fingerprint is taken once per driver run (when its first stage needs it), so an
+        # edit of u0/ while a model trains cannot send its offline and eval stages to another folder.
+        self._fingerprints: dict[str, str] = {}
         self.dir.mkdir(parents=True, exist_ok=True)
         study_file = self.dir / "study.json"
         if study_file.exists() and json.loads(study_file.read_text())["identity"] != self.ident:
@@ -420,7 +423,7 @@ class Study:
             "batch_size": t.batch_size,
             "overrides": list(t.overrides),
             "per_model": list(t.per_model.get(model, [])),
-            "code": model_fingerprint(model),
+            "code": self._fingerprints.setdefault(model, model_fingerprint(model)),
         }
         if is_lerobot(model):  # train.overrides are train.py keys: they do not reach lerobot-train
             from importlib.metadata import version

@@ -376,6 +376,17 @@ def test_micro_all_study_every_model_and_a_budget_point(tmp_path):
         study.run_study(bad, log=lambda s: None)
 
 
+def test_a_code_edit_during_a_run_keeps_the_models_folder_for_that_run(tmp_path, monkeypatch):
+    """Taken once per driver run: an edit while a model trains must not send its offline and eval stages
+    to a folder with no checkpoint (the next run keys it by the new code and retrains)."""
+    cfg = study.load_study("micro", [])
+    s = study.Study(cfg, tmp_path, [], log=lambda m: None)
+    first = s.train_dir("u0_tiny")
+    monkeypatch.setattr(study, "model_fingerprint", lambda model: "edited")
+    assert s.train_dir("u0_tiny") == first
+    assert study.Study(cfg, tmp_path, [], log=lambda m: None).train_dir("u0_tiny") != first
+
+
 def test_a_changed_recipe_or_parent_recipe_trains_a_new_model(tmp_path, monkeypatch):
     recipes = tmp_path / "recipes" / "recipe"
     shutil.copytree(study.RECIPES, recipes)
