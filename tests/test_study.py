@@ -483,8 +483,13 @@ def test_cpu_preset_weights_name_real_tasks():
     weights = values["data.group_weights"]
     assert set(weights) <= set(plan), set(weights) - set(plan)  # every weighted task is collected
     navigation = {t for t in plan if catalogue[t].category == "navigation"}
-    assert len(navigation) == 6 and all(weights.get(t) == 3 for t in navigation)
+    # the documented recipe (recipes/study/cpu.yaml): every navigation task the same weight, above every
+    # other task's; a task left out keeps the default weight 1 (the grasping tasks)
+    assert len(navigation) == 6 and len({weights.get(t) for t in navigation}) == 1
+    nav_weight = weights[next(iter(navigation))]
     assert all(w > 0 for w in weights.values())
+    assert all(w < nav_weight for t, w in weights.items() if t not in navigation)
+    assert not any(catalogue[t].category == "grasping" for t in weights)
     with initialize_config_dir(config_dir=str(ROOT / "recipes"), version_base=None):
         train_cfg = compose("config", overrides=["recipe=u0_tiny", *cfg.train.overrides])
     assert dict(train_cfg.data.group_weights) == weights and train_cfg.data.balance_by == "task_id"
