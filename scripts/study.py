@@ -697,8 +697,9 @@ def run_study(argv: list[str], log=print) -> Path:
             study.offline(model)
         if "eval" in stages:
             study.evaluate(model)
-    if "offline" in stages and "eval" in stages:
-        study.budget()
+        # the budget curve right after its model, so a study spread over sittings has it early
+        if model == cfg.budget.model and "offline" in stages and "eval" in stages:
+            study.budget()
     if "report" in stages:
         from study_report import write_report
 

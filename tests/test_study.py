@@ -376,6 +376,21 @@ def test_micro_all_study_every_model_and_a_budget_point(tmp_path):
         study.run_study(bad, log=lambda s: None)
 
 
+def test_the_budget_curve_runs_right_after_its_model(tmp_path, monkeypatch):
+    """A study spread over sittings gets the budget curve with its model, not after the last row."""
+    calls = []
+    for name in ("collect", "train", "offline", "evaluate", "budget"):
+        monkeypatch.setattr(study.Study, name, lambda self, *a, _n=name: calls.append((_n, *a)))
+    models = "models=[u0_tiny_no_cap,u0_tiny,pi05_tiny]"
+    args = [f"out={tmp_path}", "stages=collect,train,offline,eval", models]
+    study.run_study(args, log=lambda s: None)
+    assert calls.index(("budget",)) == calls.index(("evaluate", "u0_tiny")) + 1
+    assert calls.count(("budget",)) == 1
+    calls.clear()
+    study.run_study([*args[:1], "stages=collect,train,eval", *args[2:]], log=lambda s: None)
+    assert ("budget",) not in calls  # the curve needs both its offline and closed-loop stages
+
+
 def test_a_code_edit_during_a_run_keeps_the_models_folder_for_that_run(tmp_path, monkeypatch):
     """Taken once per driver run: an edit while a model trains must not send its offline and eval stages
     to a folder with no checkpoint (the next run keys it by the new code and retrains)."""
