@@ -32,19 +32,18 @@ def goal_split(offset) -> dict[str, float]:
 
 
 def replay(policy_spec: str, task: str, trials: int, image_size: int, cameras: bool) -> list[dict]:
-    import usim
     from sim_eval.config import EvalConfig
-    from sim_eval.loops import LoopSettings, instrument_env, run_trial
-    from sim_eval.policies import build_policy
-    from sim_eval.runner import plan_jobs
+    from sim_eval.loops import run_trial
+    from sim_eval.runner import TrialWorker, plan_jobs
     from usim.sensors.layout import STATE_FIELDS
 
     pressure = STATE_FIELDS["pressure"].start  # the pressure sensor's depth, m (what the policy reads)
-
-    jobs, _ = plan_jobs(EvalConfig(policy=policy_spec, tasks=task, trials=trials))
-    policy = build_policy(policy_spec)
-    env = usim.make(task, image_size=image_size, cameras=cameras)
-    instrument_env(env)
+    cfg = EvalConfig(
+        policy=policy_spec, tasks=task, trials=trials, env={"image_size": image_size, "cameras": cameras}
+    )
+    jobs, _ = plan_jobs(cfg)
+    worker = TrialWorker(cfg, Path("."))  # sim_eval's own policy, env and loop settings (no videos here)
+    env = worker.env_for(task)
     rows = []
     try:
         for job in jobs:
@@ -54,7 +53,7 @@ def replay(policy_spec: str, task: str, trials: int, image_size: int, cameras: b
                 depth = float(obs["observation.state"][pressure])
                 trace.append((np.asarray(info["target_pose"]), float(info["distance_to_target"]), depth))
 
-            record = run_trial(env, policy, job, LoopSettings(mode="auto"), frame_sink=sink)
+            record = run_trial(env, worker.policy, job, worker.settings, frame_sink=sink)
             closest = min(range(len(trace)), key=lambda k: trace[k][1])
             rows.append(
                 {
@@ -71,7 +70,7 @@ def replay(policy_spec: str, task: str, trials: int, image_size: int, cameras: b
                 }
             )
     finally:
-        env.close()
+        worker.close_env()
     return rows
 
 
