@@ -20,15 +20,18 @@ models:                        # recipes/recipe/<name>.yaml or recipes/lerobot/<
   - openvla_oft_tiny
   - lerobot_act                # recipes/lerobot/lerobot_act.yaml: lerobot-train --policy.type=act
 train:                         # the same budget for every model: steps x batch_size samples seen
-  steps: 16000                 # 256,000 samples: ~53 min of u0_tiny at the ~80 samples/s of 2026-12-22 (words)
-  batch_size: 16
+  # 320,000 samples (1.25x the 16,000 x 16 of 2026-12-22 in about the same time): batch 32 runs u0_tiny
+  # at ~1.25x the samples/s of batch 16 on 2 cores (137 against 110, compute only; docs/study/speed.md)
+  steps: 10000
+  batch_size: 32
   # extra train.py key=value for every model (e.g. train.ema=0.999). Tasks are drawn by weight, not by
   # their share of the frames (u0/training/loop.py make_sampler): a navigation task 6, the transport and
   # tracking tasks 3, a grasping task 1 (the twelve grasping tasks share one skill). So a navigation task
-  # gets 6/54 = 11.1 % of the samples (~28,400; its 3.9 % of the frames would give ~10,000): the samples
+  # gets 6/54 = 11.1 % of the samples (~35,600; its 3.9 % of the frames would give ~10,000): the samples
   # per navigation task moved navigation most (docs/study/levers.md). lerobot-train has no such sampler:
   # the ACT row samples frames uniformly.
   overrides:
+    - train.lr=4.2e-4          # the recipes' 3e-4 at batch 16, scaled by sqrt(2) for batch 32
     - data.balance_by=task_id
     - "data.group_weights={GotoChargeStation:6,GotoWaterTower:6,InspectPipe-Pool:6,InspectPipe-Sea:6,\
       ScanShip-Ancient:6,ScanShip-Modern:6,TransferRed-Shallow:3,FollowBoat:3}"
