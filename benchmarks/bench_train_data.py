@@ -3,11 +3,14 @@
     .venv/bin/python benchmarks/bench_train_data.py --data outputs/study/data-<hash> [--recipe u0_tiny]
         [--steps 30] [--threads 1] [--workers 0] [--png docs/study/speed.png]
         [--override policy.backbone.tokenizer=byte ...]   # recipe overrides, e.g. the tokenizer before
+    .venv/bin/python benchmarks/bench_train_data.py --compute-only --threads 2 --batch-size 16 32 64
 
 Each mode runs the same training steps (batch 16, AdamW) of the recipe's policy on the dataset's train
 split through a DataLoader, as train.py does: ``decode`` (lerobot's pyav decoding per sample),
 ``frame_cache`` (u0/training/frame_cache.py), ``compute`` (one batch repeated: the model's ceiling).
 It also times ``data only`` (the loader alone) for both. Prints a Markdown table with the machine load.
+``--compute-only`` times the model alone at each ``--batch-size`` given, in interleaved rounds (median
+step time), which is what picks the batch that fits the most samples into a fixed training time.
 Without ``--data`` a synthetic 64-px dataset is written to a temporary folder.
 """
 
@@ -54,7 +57,9 @@ def main() -> None:
     ap.add_argument("--data", default="")
     ap.add_argument("--recipe", default="u0_tiny")
     ap.add_argument("--steps", type=int, default=30)
-    ap.add_argument("--batch-size", type=int, default=16)
+    ap.add_argument("--batch-size", type=int, nargs="+", default=[16])
+    ap.add_argument("--compute-only", action="store_true", help="only the model's ceiling, per batch size")
+    ap.add_argument("--rounds", type=int, default=2, help="--compute-only: interleaved rounds per batch size")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--workers", type=int, default=0)
     ap.add_argument("--png", default="")
@@ -85,6 +90,11 @@ def main() -> None:
     def data_only(batch) -> None:
         pass
 
+    if args.compute_only:
+        _compute_table(args, policy, train_step, open_dataset(root, policy, split="train"))
+        tmp.cleanup()
+        return
+    args.batch_size = args.batch_size[0]
     decode = open_dataset(root, policy, split="train")
     t0 = time.perf_counter()
     build_frame_cache(decode.meta, root)
@@ -130,6 +140,35 @@ def main() -> None:
         fig.savefig(args.png, dpi=120)
         print(f"\nchart: {args.png}")
     tmp.cleanup()
+
+
+def _compute_table(args, policy, train_step, ds) -> None:
+    """Median step time per batch size, sizes interleaved round by round so load drifts hit all alike."""
+    import statistics
+
+    batches = {
+        b: next(iter(torch.utils.data.DataLoader(ds, batch_size=b, shuffle=True))) for b in args.batch_size
+    }
+    for b in batches.values():  # warm-up: allocator, kernels
+        train_step(b)
+    times: dict[int, list[float]] = {b: [] for b in batches}
+    load0 = os.getloadavg()[0]
+    for _ in range(args.rounds):
+        for b, batch in batches.items():
+            for _ in range(args.steps):
+                t0 = time.perf_counter()
+                train_step(batch)
+                times[b].append(time.perf_counter() - t0)
+    load1 = os.getloadavg()[0]
+    print(
+        f"\n{args.recipe} {' '.join(args.override)}, compute only (one batch repeated), {args.threads} "
+        f"thread(s), {args.rounds} x {args.steps} steps per batch size; load {load0:.1f} -> {load1:.1f}\n"
+    )
+    base = args.batch_size[0]
+    rate = {b: b / statistics.median(t) for b, t in times.items()}
+    print(f"| batch | median ms/step | samples/s | vs batch {base} |\n|---|---|---|---|")
+    for b, t in times.items():
+        print(f"| {b} | {1e3 * statistics.median(t):.1f} | {rate[b]:.1f} | {rate[b] / rate[base]:.2f}x |")
 
 
 if __name__ == "__main__":
