@@ -184,11 +184,19 @@ def _files_digest(paths: list[Path]) -> str:
     return h.hexdigest()[:12]
 
 
+def engine_version() -> str:
+    """The installed MuJoCo's version (``mujoco>=3.3,<5`` lets a fresh install resolve another release)."""
+    from importlib.metadata import version
+
+    return version("mujoco")
+
+
 def sim_fingerprint() -> str:
-    """Hash of the simulator's source and asset files: data and trials depend on them."""
+    """Hash of the simulator's source and asset files, plus the physics engine's version: data and trials
+    depend on both (MuJoCo 4.1.0 and 4.2.0 replay the same grasping seed along different contact paths)."""
     suffixes = (".py", ".xml", ".json", ".yaml", ".stl", ".obj", ".png")
     files = [p for pkg in SIM_SOURCES for p in sorted((ROOT / pkg).rglob("*")) if p.is_file()]
-    return _files_digest([p for p in files if p.suffix in suffixes])
+    return f"{_files_digest([p for p in files if p.suffix in suffixes])}+mujoco-{engine_version()}"
 
 
 def recipe_chain(model: str) -> list[Path]:

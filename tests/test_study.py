@@ -64,6 +64,18 @@ def test_identity_separates_configs_but_not_run_options(tmp_path):
     assert b.train_dir("u0_tiny") != a.train_dir("u0_tiny")
 
 
+def test_the_physics_engines_version_is_part_of_the_data_identity(tmp_path, monkeypatch):
+    """MuJoCo 4.1.0 and 4.2.0 replay the same grasping seed along different contact paths
+    (docs/study/levers.md, thirteenth sitting): data and trials of two engines must not share a folder."""
+    cfg = study.load_study("micro", [])
+    a = study.Study(cfg, tmp_path, [], log=lambda s: None)
+    assert a.ident["sim"].endswith(f"+mujoco-{study.engine_version()}")
+    monkeypatch.setattr(study, "engine_version", lambda: "0.0.1")
+    b = study.Study(cfg, tmp_path, [], log=lambda s: None)
+    assert b.ident["sim"].endswith("+mujoco-0.0.1")
+    assert a.data != b.data and a.dir != b.dir and a.train_dir("u0_tiny") != b.train_dir("u0_tiny")
+
+
 def test_eval_mode_per_model_is_a_lever_with_its_own_identity(tmp_path, monkeypatch):
     def folder(*args):
         return study.Study(study.load_study("micro", list(args)), tmp_path, [], log=lambda s: None)
