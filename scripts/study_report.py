@@ -92,6 +92,7 @@ def load_model(study, model: str, tag: str = "") -> dict[str, Any]:
         "train_sps": metrics[-1].get("samples_per_s") if metrics else None,
         "train_loss": metrics[-1].get("loss") if metrics else None,
         "train_step": metrics[-1].get("step") if metrics else None,
+        "train_done": study.done(f"train/{model}{tag}"),
     }
 
 
@@ -391,9 +392,12 @@ def write_report(study) -> Path:
         "|---|---|---|---|---|---|",
     ]
     for m, r in results.items():
+        loss = _fmt(r["train_loss"])
+        if not r["train_done"] and r["train_step"] is not None:  # a run in progress has no final loss yet
+            loss = f"{loss} at step {r['train_step']} (training)"
         md.append(
             f"| {m} | {', '.join(r['modes']) or '--'} | {_fmt(r['train_sps'], '.1f')} | "
-            f"{_fmt(r['train_loss'])} | {_fmt(r['infer_ms'], '.1f')} | {_fmt(r['trials_per_h'], '.0f')} |"
+            f"{loss} | {_fmt(r['infer_ms'], '.1f')} | {_fmt(r['trials_per_h'], '.0f')} |"
         )
     md += ["", "![SR per task](sr_per_task.png)", "", "![budget](budget.png)", ""]
     md += [

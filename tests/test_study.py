@@ -307,6 +307,13 @@ def check_every_cell(run: Path, docs: Path, preset: str, models: list[str], step
         assert row[1] == ", ".join(sorted({t["mode"] for t in trials}))
         assert row[4] == f"{sum(t['infer_ms_mean'] for t in trials) / len(trials):.1f}"
         assert row[5] == f"{3600 * len(trials) / sum(t['wall_s'] for t in trials):.0f}"
+        (trained,) = (run.parent / "train").glob(f"{model}-*")  # the one run of this model
+        log = trained / "metrics.jsonl"
+        if log.exists():  # train.py's log; lerobot-train keeps its own
+            last = json.loads(log.read_text().splitlines()[-1])
+            assert row[2:4] == [f"{last['samples_per_s']:.1f}", f"{last['loss']:.4f}"]
+        else:
+            assert row[2:4] == ["--", "--"]
 
     # the CAP ablation rows recomputed from both logs
     if not {"u0_tiny", "u0_tiny_no_cap"} <= set(models):
@@ -364,6 +371,16 @@ def test_micro_study_end_to_end_every_cell_from_the_run_files(tmp_path):
     assert {k: len(v["sessions"]) for k, v in after.items()} == {
         k: len(v["sessions"]) for k, v in stages.items()
     }
+
+    # a training not yet finished has no final loss: the report says which step its last log is from
+    recs = json.loads((run / "stages.json").read_text())
+    recs["train/u0_tiny_no_cap"]["done"] = False
+    (run / "stages.json").write_text(json.dumps(recs))
+    study.run_study([*args, "stages=report"], log=lambda s: None)
+    speed = [r for r in _section((tmp_path / "docs" / "README.md").read_text(), "Control loops")]
+    row = next(_cells(r) for r in speed if r.startswith("| u0_tiny_no_cap |"))
+    assert row[3].endswith(" at step 20 (training)")
+    assert next(_cells(r) for r in speed if r.startswith("| u0_tiny |"))[3].count("training") == 0
 
     # a failing stage names itself, its log and the command that resumes
     bad = [*args, "models=[u0_tiny]", "train.steps=21", "train.overrides=[train.lr=fast]"]
