@@ -377,10 +377,10 @@ def test_micro_study_end_to_end_every_cell_from_the_run_files(tmp_path):
     recs["train/u0_tiny_no_cap"]["done"] = False
     (run / "stages.json").write_text(json.dumps(recs))
     study.run_study([*args, "stages=report"], log=lambda s: None)
-    speed = [r for r in _section((tmp_path / "docs" / "README.md").read_text(), "Control loops")]
+    speed = _section((tmp_path / "docs" / "README.md").read_text(), "Control loops")
     row = next(_cells(r) for r in speed if r.startswith("| u0_tiny_no_cap |"))
     assert row[3].endswith(" at step 20 (training)")
-    assert next(_cells(r) for r in speed if r.startswith("| u0_tiny |"))[3].count("training") == 0
+    assert "training" not in next(_cells(r) for r in speed if r.startswith("| u0_tiny |"))[3]
 
     # a failing stage names itself, its log and the command that resumes
     bad = [*args, "models=[u0_tiny]", "train.steps=21", "train.overrides=[train.lr=fast]"]
