@@ -191,12 +191,14 @@ def engine_version() -> str:
     return version("mujoco")
 
 
-def sim_fingerprint() -> str:
+def sim_fingerprint(engine: bool = True) -> str:
     """Hash of the simulator's source and asset files, plus the physics engine's version: data and trials
-    depend on both (MuJoCo 4.1.0 and 4.2.0 replay the same grasping seed along different contact paths)."""
+    depend on both (MuJoCo 4.1.0 and 4.2.0 replay the same grasping seed along different contact paths).
+    ``engine=False`` is the key of study folders made before 2026-12-24 (``run.legacy_sim_key``)."""
     suffixes = (".py", ".xml", ".json", ".yaml", ".stl", ".obj", ".png")
     files = [p for pkg in SIM_SOURCES for p in sorted((ROOT / pkg).rglob("*")) if p.is_file()]
-    return f"{_files_digest([p for p in files if p.suffix in suffixes])}+mujoco-{engine_version()}"
+    sources = _files_digest([p for p in files if p.suffix in suffixes])
+    return f"{sources}+mujoco-{engine_version()}" if engine else sources
 
 
 def recipe_chain(model: str) -> list[Path]:
@@ -265,7 +267,13 @@ class Study:
 
     def __init__(self, cfg: DictConfig, out: Path, argv: list[str], log=print):
         self.cfg, self.argv, self.log = cfg, argv, log
-        sim = sim_fingerprint()
+        legacy = bool(cfg.run.get("legacy_sim_key", False))
+        sim = sim_fingerprint(engine=not legacy)
+        if legacy:
+            log(
+                "warning: run.legacy_sim_key=true keys this study by the simulator's sources alone; its "
+                f"data and trials are taken to come from the installed MuJoCo {engine_version()}"
+            )
         self.ident = identity(cfg, sim)
         self.out = Path(out)
         self.dir = Path(out) / f"{cfg.name}-{_digest(self.ident)}"
@@ -344,7 +352,7 @@ class Study:
         cmd = [sys.executable, *args]
         if self.cfg.run.nice:
             cmd = ["nice", "-n", str(int(self.cfg.run.nice)), *cmd]
-        text = " ".join(shlex.quote(c) for c in [Path(sys.executable).name, *args])
+        text = command_text(args)
         self.log(f"\n=== {stage}: {text}")
         logfile = self.dir / "logs" / f"{stage.replace('/', '_')}.log"
         load0, t0, cpu0 = os.getloadavg()[0], time.perf_counter(), _children_cpu()
@@ -384,6 +392,42 @@ class Study:
             )
         self._record(stage, seconds, (load0, os.getloadavg()[0]), done, text, cpu)
         self.log(f"=== {stage} done in {seconds:.0f} s ({cpu:.0f} s CPU)")
+
+    def adopt(self, stage: str, args: list[str], out: Path, marker: str) -> bool:
+        """Take a stage's results from a sibling study folder where the very same command (but for its
+        ``out=``) finished on the same simulator and data, instead of running it again: a lever on one
+        model's evaluation then re-runs that model's stages only. A stage started here resumes here."""
+        if stage in self.records() or out.exists():
+            return False
+        want = _without_out(args)
+        for study_file in sorted(self.out.glob("*/study.json")):
+            folder = study_file.parent
+            if folder == self.dir:
+                continue
+            try:
+                meta = json.loads(study_file.read_text())
+                rec = json.loads((folder / "stages.json").read_text()).get(stage)
+            except (OSError, ValueError):
+                continue
+            if meta.get("data") != str(self.data) or meta["identity"].get("sim") != self.ident["sim"]:
+                continue
+            if not rec or not rec.get("done") or not rec.get("sessions"):
+                continue
+            if any(_without_out(shlex.split(s["command"])[1:]) != want for s in rec["sessions"]):
+                continue
+            src = folder / out.relative_to(self.dir)
+            if not (src / marker).exists():
+                continue
+            tmp = out.with_name(f".{out.name}.adopting")  # never a half-copied results folder
+            shutil.rmtree(tmp, ignore_errors=True)
+            shutil.copytree(src, tmp)
+            os.replace(tmp, out)
+            recs = self.records()
+            recs[stage] = {**rec, "adopted_from": folder.name}
+            _write_json(self.stages_file, recs, sort_keys=False)
+            self.log(f"=== {stage}: adopted from {folder.name} (the same command, simulator and data)")
+            return True
+        return False
 
     # stages ------------------------------------------------------------------------------------------
     def collect(self) -> None:
@@ -627,7 +671,8 @@ class Study:
         spec = self.policy_spec(model, policy)
         args = ["-m", "sim_eval.offline", f"policy={spec}", f"data.root={self.data}", "split=test"]
         args += [f"out={out}", f"frame_stride={o.frame_stride}", f"max_frames={o.max_frames}"]
-        self.run(stage, args)
+        if not self.adopt(stage, args, out, "offline.json"):
+            self.run(stage, args)
 
     def evaluate(
         self, model: str, policy: Path | None = None, tag: str = "", trials: int | None = None
@@ -642,14 +687,16 @@ class Study:
         spec = self.policy_spec(model, policy)
         args = ["-m", "sim_eval", f"policy={spec}", f"tasks={e.tasks}", f"trials={trials or e.trials}"]
         args += [f"workers={r.workers}", f"env.image_size={self.cfg.image_size}", f"videos={r.videos}"]
-        args += [f"max_steps={e.max_steps}", f"out={self.dir / 'eval' / f'{model}{tag}'}"]
+        out = self.dir / "eval" / f"{model}{tag}"
+        args += [f"max_steps={e.max_steps}", f"out={out}"]
         if model in e.execute_steps:
             args.append(f"execute_steps={e.execute_steps[model]}")
         if model in e.mode:
             args.append(f"mode={e.mode[model]}")
             if e.mode[model] == "ensemble":
                 args.append(f"ensemble_coeff={e.ensemble_coeff}")
-        self.run(stage, args)
+        if not self.adopt(stage, args, out, "summary.json"):
+            self.run(stage, args)
 
     def budget(self) -> None:
         model = self.cfg.budget.model
@@ -661,6 +708,15 @@ class Study:
             tag = f"@{step}"
             self.offline(model, self.budget_policy(model, step), tag)
             self.evaluate(model, self.budget_policy(model, step), tag, trials=int(self.cfg.budget.trials))
+
+
+def command_text(args: list[str]) -> str:
+    """How a stage's command is logged and recorded in ``stages.json``."""
+    return " ".join(shlex.quote(c) for c in [Path(sys.executable).name, *args])
+
+
+def _without_out(args: list[str]) -> list[str]:
+    return [a for a in args if not a.startswith("out=")]
 
 
 def _children_cpu() -> float:

@@ -297,6 +297,8 @@ def stage_table(study) -> list[str]:
         loads = ", ".join(f"{s['load_start']:.1f}→{s['load_end']:.1f}" for s in rec["sessions"])
         cpu = f"{rec['cpu_s'] / 60:.1f} min" if "cpu_s" in rec else "--"  # not recorded before
         done = "yes" if rec["done"] else "no"
+        if rec.get("adopted_from"):  # the same command's results, run for a sibling study folder
+            done += f" (adopted from {rec['adopted_from']})"
         lines.append(f"| {stage} | {rec['seconds'] / 60:.1f} min | {cpu} | {loads} | {done} |")
     return lines
 

@@ -76,6 +76,76 @@ def test_the_physics_engines_version_is_part_of_the_data_identity(tmp_path, monk
     assert a.data != b.data and a.dir != b.dir and a.train_dir("u0_tiny") != b.train_dir("u0_tiny")
 
 
+def test_a_legacy_sim_key_finds_study_folders_made_before_the_engine_joined_it(tmp_path):
+    def folder(*args):
+        return study.Study(study.load_study("micro", list(args)), tmp_path, [], log=lambda s: None)
+
+    new, old = folder(), folder("run.legacy_sim_key=true")
+    assert old.ident["sim"] == study.sim_fingerprint(engine=False) and "+mujoco-" not in old.ident["sim"]
+    assert new.ident["sim"].startswith(old.ident["sim"] + "+mujoco-")
+    assert old.dir != new.dir and old.data != new.data
+    assert old.dir == folder("run.legacy_sim_key=true", "run.workers=2").dir  # a run option still
+
+
+def _finish_stage(s, stage: str, args: list[str], out: Path, marker: str) -> None:
+    """What a finished offline/eval stage leaves: its results folder and its record."""
+    out.mkdir(parents=True)
+    (out / marker).write_text(json.dumps({"stage": stage, "folder": s.dir.name}))
+    s._record(stage, 60.0, (1.0, 1.0), True, study.command_text(args), cpu=50.0)
+
+
+def test_an_unchanged_stage_is_adopted_from_a_sibling_study(tmp_path, monkeypatch):
+    """An evaluation lever on one model re-runs that model's stages; the others' identical commands were
+    already run for the sibling study on the same simulator and data, so their results are copied."""
+
+    def folder(*args):
+        return study.Study(study.load_study("micro", list(args)), tmp_path, [], log=lambda s: None)
+
+    a, b = folder(), folder("eval.execute_steps={u0_tiny: 4}")
+    assert a.dir != b.dir and a.data == b.data
+    for model in ("u0_tiny", "u0_tiny_no_cap"):
+        pol = a.policy_dir(model)
+        pol.mkdir(parents=True)
+        (pol / "model.safetensors").write_bytes(b"")
+        (a.data / "meta").mkdir(parents=True, exist_ok=True)
+        (a.data / "meta" / "split.json").write_text("{}")
+    done = {"offline": "offline.json", "eval": "summary.json"}
+    monkeypatch.setattr(
+        a,
+        "run",
+        lambda stage, args, done_=True: _finish_stage(
+            a, stage, args, a.dir / stage, done[stage.split("/")[0]]
+        ),
+    )
+    for model in ("u0_tiny", "u0_tiny_no_cap"):
+        a.offline(model)
+        a.evaluate(model)
+    ran: list[str] = []
+    monkeypatch.setattr(b, "run", lambda stage, args, done=True: ran.append(stage))
+    for model in ("u0_tiny", "u0_tiny_no_cap"):
+        b.offline(model)
+        b.evaluate(model)
+    assert ran == ["eval/u0_tiny"]  # the one stage whose command differs (execute_steps=4)
+    recs = b.records()
+    for stage in ("offline/u0_tiny", "offline/u0_tiny_no_cap", "eval/u0_tiny_no_cap"):
+        assert recs[stage]["adopted_from"] == a.dir.name and recs[stage]["done"]
+        assert recs[stage]["seconds"] == 60.0  # what it cost where it ran
+        marker = done[stage.split("/")[0]]
+        assert json.loads((b.dir / stage / marker).read_text())["folder"] == a.dir.name
+    assert "eval/u0_tiny" not in recs
+    from study_report import stage_table
+
+    assert any(f"adopted from {a.dir.name}" in line for line in stage_table(b))
+    # another simulator (or data) is never a source; a stage started here resumes here
+    c = study.Study(study.load_study("micro", ["run.legacy_sim_key=true"]), tmp_path, [], log=lambda s: None)
+    assert not c.adopt("eval/u0_tiny_no_cap", [], c.dir / "eval" / "u0_tiny_no_cap", "summary.json")
+    d = folder("eval.execute_steps={u0_tiny_no_cap: 4}")
+    (d.dir / "eval" / "u0_tiny").mkdir(parents=True)  # an interrupted local run
+    monkeypatch.setattr(d, "run", lambda stage, args, done=True: ran.append(stage))
+    d.evaluate("u0_tiny")
+    assert ran[-1] == "eval/u0_tiny" and "eval/u0_tiny" not in d.records()
+
+
 def test_eval_mode_per_model_is_a_lever_with_its_own_identity(tmp_path, monkeypatch):
     def folder(*args):
         return study.Study(study.load_study("micro", list(args)), tmp_path, [], log=lambda s: None)

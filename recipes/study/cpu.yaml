@@ -57,3 +57,6 @@ run:                           # how to run, not what: not part of the identity
   videos: 1                    # recorded trials per task
   nice: 0
   echo: true                   # copy each stage's output to the console (always in logs/<stage>.log)
+  # true: key the simulator by its sources alone, as before 2026-12-24 (the engine's version joined the
+  # key then), so a study folder made before that resumes; only with the MuJoCo its data was made with
+  legacy_sim_key: false
