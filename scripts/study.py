@@ -145,10 +145,14 @@ def load_study(preset: str, overrides: list[str]) -> DictConfig:
                     f"stage config: train.per_model.{model} takes lerobot-train options (--key=value), "
                     f"got {bad}"
                 )
+    # Per-model settings name known models; one not in this study's list is unused (a preset inherits
+    # its parent's settings for the parent's models: micro's two models under cpu's four chunk players).
     for section in ("train.per_model", "eval.execute_steps", "eval.mode"):
-        bad = [m for m in OmegaConf.select(cfg, section) if m not in cfg.models]
+        bad = [m for m in OmegaConf.select(cfg, section) if m not in available_models()]
         if bad:
-            raise StudyError(f"stage config: {section} names {bad}, not in models {list(cfg.models)}")
+            raise StudyError(
+                f"stage config: {section} names {bad}, not a study model; valid: {available_models()}"
+            )
     check_eval_modes(cfg)
     return cfg
 
@@ -163,10 +167,10 @@ def check_eval_modes(cfg: DictConfig) -> None:
             raise StudyError(
                 f"stage config: eval.mode.{model}={mode!r} is unknown; valid: {', '.join(valid)}"
             )
-        if mode not in ("auto", "chunk") and model in cfg.eval.execute_steps:
+        if mode not in ("auto", "chunk") and cfg.eval.execute_steps.get(model):
             raise StudyError(
                 f"stage config: eval.execute_steps.{model} applies to chunk mode only, but eval.mode.{model}="
-                f"{mode}; drop one of them"
+                f"{mode}; drop one of them (eval.execute_steps.{model}=0 is the policy's own)"
             )
     coeff = cfg.eval.ensemble_coeff
     if not isinstance(coeff, int | float) or isinstance(coeff, bool) or not math.isfinite(coeff):
@@ -689,7 +693,7 @@ class Study:
         args += [f"workers={r.workers}", f"env.image_size={self.cfg.image_size}", f"videos={r.videos}"]
         out = self.dir / "eval" / f"{model}{tag}"
         args += [f"max_steps={e.max_steps}", f"out={out}"]
-        if model in e.execute_steps:
+        if e.execute_steps.get(model):  # 0 or null: the policy's own (all of its chunk)
             args.append(f"execute_steps={e.execute_steps[model]}")
         if model in e.mode:
             args.append(f"mode={e.mode[model]}")

@@ -150,10 +150,11 @@ def test_eval_mode_per_model_is_a_lever_with_its_own_identity(tmp_path, monkeypa
     def folder(*args):
         return study.Study(study.load_study("micro", list(args)), tmp_path, [], log=lambda s: None)
 
-    a, e = folder(), folder("eval.mode={u0_tiny: ensemble}")
+    own = "eval.execute_steps.u0_tiny=0"  # the cpu preset's 8 per inference is chunk mode's
+    a, e = folder(), folder("eval.mode={u0_tiny: ensemble}", own)
     assert e.dir != a.dir and e.train_dir("u0_tiny") == a.train_dir("u0_tiny")
     assert folder("eval.ensemble_coeff=0.05").dir == a.dir  # unused without an ensembled model
-    assert folder("eval.mode={u0_tiny: ensemble}", "eval.ensemble_coeff=0.05").dir != e.dir
+    assert folder("eval.mode={u0_tiny: ensemble}", own, "eval.ensemble_coeff=0.05").dir != e.dir
     assert "mode" not in study.identity(a.cfg, "sim")["study"]["eval"]  # default presets hash as before
     # the stage passes the loop to sim_eval
     for pol in (e.policy_dir("u0_tiny"), e.policy_dir("u0_tiny_no_cap")):
@@ -171,11 +172,18 @@ def test_eval_mode_per_model_is_a_lever_with_its_own_identity(tmp_path, monkeypa
     assert loop_labels(e, "u0_tiny", trials) == ["chunk", "ensemble (m=0.01)"]
     four = folder("eval.execute_steps={u0_tiny: 4}")
     assert loop_labels(four, "u0_tiny", trials[1:]) == ["chunk (4 per inference)"]
-    assert loop_labels(four, "u0_tiny_no_cap", trials[1:]) == ["chunk"]
+    assert loop_labels(four, "u0_tiny_no_cap", trials[1:]) == ["chunk (8 per inference)"]  # the preset's
+    assert loop_labels(folder("eval.execute_steps.u0_tiny_no_cap=0"), "u0_tiny_no_cap", trials[1:]) == [
+        "chunk"
+    ]
     bad = [
         (["eval.mode={u0_tiny: ensembel}"], r"eval.mode.u0_tiny='ensembel' is unknown; valid: auto, chunk, "),
-        (["eval.mode={nope: chunk}"], r"eval.mode names \['nope'\], not in models"),
+        (["eval.mode={nope: chunk}"], r"eval.mode names \['nope'\], not a study model; valid: .*u0_tiny"),
         (["eval.mode={u0_tiny: ensemble}", "eval.execute_steps={u0_tiny: 4}"], "chunk mode only"),
+        (
+            ["eval.mode={u0_tiny: receding}"],
+            r"chunk mode only.*eval.execute_steps.u0_tiny=0 is the policy's own",
+        ),
         (["eval.ensemble_coeff=.inf"], "finite number"),
     ]
     for args, match in bad:
@@ -374,7 +382,11 @@ def check_every_cell(run: Path, docs: Path, preset: str, models: list[str], step
 
         # control loop and speed: modes, inference ms, trials/h from the trials; loss from metrics.jsonl
         row = speed[model]
-        assert row[1] == ", ".join(sorted({t["mode"] for t in trials}))
+        executed = json.loads((run / "eval" / model / "run.json").read_text())["execute_steps"]
+        per = f" ({executed} per inference)" if executed else ""  # what sim_eval ran, from its run.json
+        assert row[1] == ", ".join(
+            sorted({t["mode"] + (per if t["mode"] == "chunk" else "") for t in trials})
+        )
         assert row[4] == f"{sum(t['infer_ms_mean'] for t in trials) / len(trials):.1f}"
         assert row[5] == f"{3600 * len(trials) / sum(t['wall_s'] for t in trials):.0f}"
         (trained,) = (run.parent / "train").glob(f"{model}-*")  # the one run of this model

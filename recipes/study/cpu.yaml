@@ -47,7 +47,12 @@ eval:                          # python -m sim_eval, each model in its paper con
   tasks: all
   trials: 8                    # per task, on the evaluation seeds (usim.seeds.eval_seed)
   max_steps: 0                 # 0 = the task's own time limit (the paper's protocol)
-  execute_steps: {}            # recipe -> actions per inference in chunk mode (empty: the policy's own)
+  # recipe -> actions per inference in chunk mode (absent: the policy's own, all 16). Every model that
+  # plays chunks executes 8 of its 16 actions, inference every 0.8 s instead of the paper's 1.6 s: on
+  # u0_tiny at this preset, 8 against 16 gave navigation 13/48 against 7/48 on fresh starts (seed_base=1,
+  # where it was chosen) and 16/48 against 12/48 on the evaluation seeds (docs/study/levers.md, fifteenth
+  # sitting). lerobot_act plays its own queue: --policy.n_action_steps=8 in recipes/lerobot/.
+  execute_steps: {u0_tiny: 8, u0_tiny_no_cap: 8, groot_n15_tiny: 8, openvla_oft_tiny: 8}
   mode: {}                     # recipe -> chunk | receding | async | ensemble (empty: the paper's, mode=auto)
   ensemble_coeff: 0.01         # ensemble mode: ACT's m, w_i = exp(-m i) with i = 0 the oldest prediction
 run:                           # how to run, not what: not part of the identity
