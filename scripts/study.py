@@ -7,6 +7,7 @@
     python scripts/study.py train.steps=3000 models=[u0_tiny]   # any preset key, as a dotlist override
     python scripts/study.py preset=nav eval.mode.u0_tiny=ensemble   # a control loop other than the paper's
     python scripts/study.py stages=collect,train         # only some stages (the rest later)
+    python scripts/study.py study=outputs/study/cpu-26fe4cc74e docs=docs/study/x   # an old folder's report
 
 Like the demo, every stage is one of the project's own commands, run as a subprocess. A finished stage
 is skipped (``stages.json`` records it with its time and machine load); an interrupted one resumes
@@ -292,6 +293,25 @@ class Study:
             raise StudyError(f"stage config: {self.dir} holds a study with another identity; remove it")
         _write_json(study_file, {"identity": self.ident, "data": str(self.data)})
         (self.dir / "logs").mkdir(exist_ok=True)
+
+    @classmethod
+    def from_folder(cls, folder: Path, argv: list[str], log=print) -> Study:
+        """The study a folder holds, rebuilt from its own ``study.json`` rather than from today's presets
+        (which may have moved on since it ran), for its report; ``run:`` takes the ``cpu`` preset's."""
+        study_file = Path(folder) / "study.json"
+        if not study_file.is_file():
+            raise StudyError(f"stage report: {folder} holds no study (no study.json)")
+        meta = json.loads(study_file.read_text())
+        self = cls.__new__(cls)
+        self.cfg = OmegaConf.create(meta["identity"]["study"])
+        self.cfg.run = load_study("cpu", []).run
+        self.cfg.eval.setdefault("mode", {})
+        self.argv, self.log, self.ident = argv, log, meta["identity"]
+        self.dir = Path(folder).resolve()
+        self.out, self.data = self.dir.parent, Path(meta["data"])
+        self.stages_file = self.dir / "stages.json"
+        self._fingerprints = {}
+        return self
 
     # records ----------------------------------------------------------------------------------------
     def records(self) -> dict[str, Any]:
@@ -738,7 +758,13 @@ def _write_json(path: Path, obj: Any, sort_keys: bool = True) -> None:
 
 def run_study(argv: list[str], log=print) -> Path:
     """``argv``: ``preset=`` ``out=`` ``docs=`` ``stages=`` and preset overrides; returns the study folder."""
-    opts = {"preset": "cpu", "out": str(ROOT / "outputs" / "study"), "docs": "", "stages": ",".join(STAGES)}
+    opts = {
+        "preset": "cpu",
+        "out": str(ROOT / "outputs" / "study"),
+        "docs": "",
+        "stages": ",".join(STAGES),
+        "study": "",  # an existing study folder: its report, from its own study.json
+    }
     rest = []
     for arg in argv:
         if "=" not in arg:
@@ -752,8 +778,18 @@ def run_study(argv: list[str], log=print) -> Path:
     unknown = [s for s in stages if s not in STAGES]
     if unknown:
         raise StudyError(f"stage config: unknown stage(s) {unknown}; valid: {list(STAGES)}")
-    cfg = load_study(opts["preset"], rest)
-    study = Study(cfg, Path(opts["out"]), argv, log)
+    if opts["study"]:
+        if rest or any(a.startswith("preset=") for a in argv) or stages not in (list(STAGES), ["report"]):
+            raise StudyError(
+                "stage config: study=<folder> writes that folder's report only; it takes docs= and "
+                f"stages=report, got {[a for a in argv if not a.startswith(('study=', 'docs='))]}"
+            )
+        stages = ["report"]
+        study = Study.from_folder(Path(opts["study"]), ["stages=report", *argv], log)
+        cfg = study.cfg
+    else:
+        cfg = load_study(opts["preset"], rest)
+        study = Study(cfg, Path(opts["out"]), argv, log)
     log(f"study {study.dir} (data {study.data})")
     t0 = time.perf_counter()
     if "collect" in stages:

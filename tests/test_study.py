@@ -454,6 +454,21 @@ def test_micro_study_end_to_end_every_cell_from_the_run_files(tmp_path):
         k: len(v["sessions"]) for k, v in stages.items()
     }
 
+    # a folder's report from its own study.json (today's presets may have moved on since it ran)
+    first = (tmp_path / "docs" / "README.md").read_text()
+    assert study.run_study([f"study={run}", f"docs={tmp_path / 'again'}"], log=lambda s: None) == run
+    again = (tmp_path / "again" / "README.md").read_text()
+    assert f"`python scripts/study.py stages=report study={run} " in again
+
+    def but_the_command(text: str) -> list[str]:
+        return [line for line in text.splitlines() if not line.startswith("- command:")]
+
+    assert but_the_command(again) == but_the_command(first)
+    with pytest.raises(study.StudyError, match="study=<folder> writes that folder's report only"):
+        study.run_study([f"study={run}", "train.steps=3"], log=lambda s: None)
+    with pytest.raises(study.StudyError, match="holds no study"):
+        study.run_study([f"study={tmp_path / 'docs'}"], log=lambda s: None)
+
     # a training not yet finished has no final loss: the report says which step its last log is from
     recs = json.loads((run / "stages.json").read_text())
     recs["train/u0_tiny_no_cap"]["done"] = False
