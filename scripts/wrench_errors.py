@@ -1,0 +1,129 @@
+"""Which body axis a policy's thrust misses on: its commands against the expert's, as wrenches.
+
+    python scripts/wrench_errors.py <policy> <task> [--trials 4] [--steps 120] [--every 10] [--no-cameras]
+
+``<policy>`` is what sim_eval's ``policy=`` takes (a checkpoint folder, ``expert``, ``random``). The
+expert (noise off) drives the protocol's trials (``plan_jobs``: seeds and instructions), so every query
+is at a state the expert visits; every ``--every`` control steps the policy's first action is asked for
+as well. Both sets of eight thruster commands go through the simulator's own thrust allocation
+(``ThrustAllocator.wrench``) to a body wrench X Y Z (N) and K M N (N·m). Printed per axis: the expert's
+mean |wrench|, the policy's mean |error|, and their correlation. Why: the action is eight PWM values,
+but the vehicle answers to their sum on each axis; an error that is small on every thruster can add up
+on one axis, and on yaw, which has no linear damping (``RobotParams``), a steady moment N keeps the
+vehicle turning at sqrt(|N| / N_r|r|) rad/s, printed as ``yaw_rate_deg_s``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+AXES = ("X", "Y", "Z", "K", "M", "N")
+
+
+def first_action(policy, obs: dict, info: dict, seed: int) -> np.ndarray:
+    """The policy's first action at this state, asked the way sim_eval's loop asks it."""
+    from sim_eval.policies import predict_seeded
+
+    if getattr(policy, "needs_ground_truth", False):
+        return np.asarray(policy.act(obs, info), np.float32)
+    return np.asarray(predict_seeded(policy, obs, seed), np.float32).reshape(-1, 13)[0]
+
+
+def axis_table(expert: np.ndarray, policy: np.ndarray, yaw_quadratic_damping: float) -> dict[str, dict]:
+    """Per axis: the expert's mean |w|, the mean |policy - expert| and the correlation (None if either
+    side is constant), from (n, 6) wrenches; the yaw row adds the yaw rate its mean |error| sustains."""
+    out: dict[str, dict] = {}
+    for k, axis in enumerate(AXES):
+        e, p = expert[:, k], policy[:, k]
+        corr = None
+        if len(e) > 1 and np.std(e) > 1e-9 and np.std(p) > 1e-9:
+            corr = round(float(np.corrcoef(e, p)[0, 1]), 3)
+        out[axis] = {
+            "expert_abs": round(float(np.mean(np.abs(e))), 4),
+            "error_abs": round(float(np.mean(np.abs(p - e))), 4),
+            "corr": corr,
+        }
+    n_err = out["N"]["error_abs"]
+    out["N"]["yaw_rate_deg_s"] = round(float(np.degrees(np.sqrt(n_err / yaw_quadratic_damping))), 2)
+    return out
+
+
+def replay(
+    policy_spec: str, task: str, trials: int, steps: int, every: int, image_size: int, cameras: bool
+) -> dict:
+    from sim_eval.config import EvalConfig
+    from sim_eval.runner import TrialWorker, plan_jobs
+    from usim.experts import make_expert
+    from usim.robot.allocation import ThrustAllocator
+    from usim.robot.params import QUADRATIC_DAMPING
+    from usim.sensors.layout import ACTION_FIELDS
+
+    pwm = ACTION_FIELDS["pwm"]
+    cfg = EvalConfig(
+        policy=policy_spec, tasks=task, trials=trials, env={"image_size": image_size, "cameras": cameras}
+    )
+    jobs, _ = plan_jobs(cfg)
+    worker = TrialWorker(cfg, Path("."))
+    env = worker.env_for(task)
+    policy = worker.policy
+    allocation = ThrustAllocator()
+    wrench = lambda a: allocation.wrench(np.asarray(a)[pwm])  # noqa: E731
+    expert_w, policy_w = [], []
+    try:
+        for job in jobs:
+            options = {"instruction": job.instruction} if job.instruction else None
+            obs, info = env.reset(seed=job.seed, options=options)
+            expert = make_expert(env, noise=False, seed=job.seed)
+            expert.reset(obs, info)
+            policy.reset()
+            if hasattr(policy, "begin_trial"):
+                policy.begin_trial(env, obs, info, job.seed)
+            for k in range(steps):
+                label, executed = expert.act(obs, info)
+                if k % every == 0:
+                    expert_w.append(wrench(label))
+                    policy_w.append(wrench(first_action(policy, obs, info, job.seed + k)))
+                obs, _r, terminated, truncated, info = env.step(executed)
+                if terminated or truncated:
+                    break
+    finally:
+        worker.close_env()
+    table = axis_table(np.array(expert_w), np.array(policy_w), float(QUADRATIC_DAMPING[5]))
+    return {"policy": policy_spec, "task": task, "queries": len(expert_w), "axes": table}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("policy")
+    ap.add_argument("task")
+    ap.add_argument("--trials", type=int, default=4)
+    ap.add_argument("--steps", type=int, default=120, help="control steps of each expert rollout")
+    ap.add_argument("--every", type=int, default=10, help="query the policy every this many steps")
+    ap.add_argument("--image-size", type=int, default=64)
+    ap.add_argument("--no-cameras", action="store_true", help="state-only policies (expert, random)")
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args(argv)
+    if args.every < 1 or args.steps < 1 or args.trials < 1:
+        ap.error("--trials, --steps and --every must be at least 1")
+    import torch
+
+    torch.set_num_threads(args.threads)
+    result = replay(
+        args.policy, args.task, args.trials, args.steps, args.every, args.image_size, not args.no_cameras
+    )
+    print(json.dumps(result), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
