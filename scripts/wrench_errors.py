@@ -32,11 +32,11 @@ AXES = ("X", "Y", "Z", "K", "M", "N")
 
 def first_action(policy, obs: dict, info: dict, seed: int) -> np.ndarray:
     """The policy's first action at this state, asked the way sim_eval's loop asks it."""
-    from sim_eval.policies import predict_seeded
+    from sim_eval.policies import ACTION_DIM, predict_seeded
 
     if getattr(policy, "needs_ground_truth", False):
         return np.asarray(policy.act(obs, info), np.float32)
-    return np.asarray(predict_seeded(policy, obs, seed), np.float32).reshape(-1, 13)[0]
+    return np.asarray(predict_seeded(policy, obs, seed), np.float32).reshape(-1, ACTION_DIM)[0]
 
 
 def axis_table(expert: np.ndarray, policy: np.ndarray, yaw_quadratic_damping: float) -> dict[str, dict]:
