@@ -274,7 +274,7 @@ def aggregate(base: Path, batches: list[Path], out: Path) -> dict:
     (tmp / "meta" / "split.json").write_text(json.dumps(split))
     shutil.copy2(base / "meta" / "modality.json", tmp / "meta" / "modality.json")
     summary = {
-        "expert_episodes": counts[0],
+        "base_episodes": counts[0],
         "dagger_episodes": offset - counts[0],
         "batches": {r.name: n for r, n in zip(batches, counts[1:])},
         "frames": int(merged.total_frames),
@@ -282,7 +282,7 @@ def aggregate(base: Path, batches: list[Path], out: Path) -> dict:
     }
     (tmp / "README.md").write_text(
         "# USIM dataset with DAgger rollouts\n\n"
-        f"{counts[0]} expert episodes from `{base}` (train and test splits as there) and "
+        f"{counts[0]} episodes of `{base}` (its train and test splits as there) and "
         f"{summary['dagger_episodes']} rollout episodes ({summary['batches']}, train split) labelled by the "
         "expert along the policy's own states (`sim_eval/dagger.py`).\n"
     )
@@ -323,7 +323,7 @@ def run(cfg: DaggerConfig, log=print) -> dict | None:
     )
     summary = aggregate(Path(cfg.data), finished_batches(out), out / DATASET)
     log(
-        f"dataset: {out / DATASET} ({summary['expert_episodes']} expert + {summary['dagger_episodes']} "
+        f"dataset: {out / DATASET} ({summary['base_episodes']} base + {summary['dagger_episodes']} "
         f"rollout episodes, {summary['frames']} frames)"
     )
     return summary

@@ -52,14 +52,14 @@ def made(tmp_path_factory):
         policy=str(ckpt), data=str(base), out=str(tmp / "dagger"), tasks=[TASK], image_size=SIZE,
         max_duration_s=SECONDS, progress=False, execute_steps=4,
     )  # fmt: skip
-    run(DaggerConfig(**common, batch="policy", beta=0.0, episodes=2))
+    run(DaggerConfig(**common, batch="policy", beta=0.0, episodes=2, workers=2))  # one process a shard
     summary = run(DaggerConfig(**common, batch="expert", beta=1.0, episodes=1, seed_base=2))
     return {"tmp": tmp, "base": base, "out": tmp / "dagger", "summary": summary, "common": common}
 
 
 def test_aggregate_keeps_the_expert_split_and_adds_rollouts_to_train(made):
     ds, base = made["out"] / "dataset", made["base"]
-    assert made["summary"]["expert_episodes"] == 2
+    assert made["summary"]["base_episodes"] == 2
     assert made["summary"]["batches"] == {"expert": 1, "policy": 2}
     split, base_split = (json.loads((r / "meta" / "split.json").read_text()) for r in (ds, base))
     assert split["test"] == base_split["test"] and len(split["test"]) == 1
