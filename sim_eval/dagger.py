@@ -48,7 +48,7 @@ class DaggerConfig:
     data: str = "???"  # the expert dataset the policy was trained on; aggregated with the rollouts
     out: str = "???"
     batch: str = "rollouts"  # out/<batch>: several batches (other tasks, lengths) join one aggregate
-    tasks: list[str] | None = None  # default: every task of the dataset's collection preset
+    tasks: list[str] | None = None  # default: the paper's twenty tasks
     episodes: int = 8  # rollouts per task
     beta: float = 0.5  # probability that the expert drives the coming chunk
     execute_steps: int = 8  # actions executed per inference (the study's chunk loop)
@@ -80,7 +80,7 @@ def check_config(cfg: DaggerConfig) -> None:
         raise ConfigError("execute_steps, episodes and workers must be >= 1")
     if cfg.seed_base == 0:
         raise ConfigError("seed_base=0 is the expert collection's: its starts are in the dataset already")
-    if cfg.policy != "expert" and not (Path(cfg.policy) / "config.json").is_file():
+    if not (Path(cfg.policy) / "config.json").is_file():
         raise ConfigError(f"policy={cfg.policy} is not a checkpoint folder (no config.json)")
     if not (Path(cfg.data) / "meta" / "info.json").is_file():
         raise ConfigError(f"data={cfg.data} is not a LeRobot dataset (no meta/info.json)")
