@@ -183,7 +183,7 @@ def register_source(settings: DaggerSettings) -> None:
     SOURCES[SOURCE_NAME] = f"{__name__}:DaggerSource"
 
 
-def collect_rollouts(cfg: DaggerConfig, log=print):
+def collect_rollouts(cfg: DaggerConfig):
     """Run (or resume) this process's shard of the rollouts into ``out/<batch>``."""
     from usim.collect.config import parse_overrides as collect_overrides
     from usim.collect.runner import collect
@@ -219,9 +219,10 @@ def collect_rollouts(cfg: DaggerConfig, log=print):
             f"{Path(cfg.out) / cfg.batch} holds rollouts of {json.loads(marker.read_text())}, not "
             f"{identity}: name another batch=..."
         )
+    collect_cfg = collect_overrides(args)  # a bad option fails here, before the marker claims the batch
     marker.parent.mkdir(parents=True, exist_ok=True)
     marker.write_text(json.dumps(identity, indent=1))
-    return collect(collect_overrides(args), command="python -m sim_eval.dagger " + " ".join(args))
+    return collect(collect_cfg, command="python -m sim_eval.dagger " + " ".join(args))
 
 
 def finished_batches(out: Path) -> list[Path]:
@@ -310,7 +311,7 @@ def run(cfg: DaggerConfig, log=print) -> dict | None:
         import torch
 
         torch.set_num_threads(1)  # one core per shard
-    result = collect_rollouts(cfg, log)
+    result = collect_rollouts(cfg)
     if not cfg.aggregate:
         return None
     if not result.merged:
