@@ -1,6 +1,7 @@
 """Which body axis a policy's thrust misses on: its commands against the expert's, as wrenches.
 
-    python scripts/wrench_errors.py <policy> <task> [--trials 4] [--steps 120] [--every 10] [--no-cameras]
+    python scripts/wrench_errors.py <policy> <task> [--trials 4] [--steps 120] [--every 10] [--samples 1]
+                                    [--no-cameras]
 
 ``<policy>`` is what sim_eval's ``policy=`` takes (a checkpoint folder, ``expert``, ``random``). The
 expert (noise off) drives the protocol's trials (``plan_jobs``: seeds and instructions), so every query
@@ -11,6 +12,12 @@ mean |wrench|, the policy's mean |error|, and their correlation. Why: the action
 but the vehicle answers to their sum on each axis; an error that is small on every thruster can add up
 on one axis, and on yaw, which has no linear damping (``RobotParams``), a steady moment N keeps the
 vehicle turning at sqrt(|N| / N_r|r|) rad/s, printed as ``yaw_rate_deg_s``.
+
+``--samples K`` asks K times at each queried state, with K different sampling seeds (the first is the one
+sim_eval's loop would use), and adds ``spread`` (per axis, the mean over states of the standard deviation
+across the K answers) and ``mean_of_samples`` (the axis table of the K answers' mean). Why: a generative
+policy's error at a state is its mean's error plus its sampling spread; where the spread is as large as the
+error, the miss is the sampler's noise, not a wrong mean.
 """
 
 from __future__ import annotations
@@ -58,8 +65,18 @@ def axis_table(expert: np.ndarray, policy: np.ndarray, yaw_quadratic_damping: fl
     return out
 
 
+SAMPLE_SEED_STRIDE = 100_003  # sampling seeds of the extra answers: seed + j * stride, j = 1 .. K-1
+
+
 def replay(
-    policy_spec: str, task: str, trials: int, steps: int, every: int, image_size: int, cameras: bool
+    policy_spec: str,
+    task: str,
+    trials: int,
+    steps: int,
+    every: int,
+    image_size: int,
+    cameras: bool,
+    samples: int = 1,
 ) -> dict:
     from sim_eval.config import EvalConfig
     from sim_eval.runner import TrialWorker, plan_jobs
@@ -76,9 +93,15 @@ def replay(
     worker = TrialWorker(cfg, Path("."))
     env = worker.env_for(task)
     policy = worker.policy
+    if samples > 1 and getattr(policy, "needs_ground_truth", False):
+        worker.close_env()
+        raise ValueError(
+            f"--samples {samples}: {policy_spec!r} re-plans from the true state at every call, so asking it "
+            "again is not another sample; use --samples 1"
+        )
     allocation = ThrustAllocator()
     wrench = lambda a: allocation.wrench(np.asarray(a)[pwm])  # noqa: E731
-    expert_w, policy_w = [], []
+    expert_w, policy_w, mean_w, spread = [], [], [], []
     try:
         for job in jobs:
             options = {"instruction": job.instruction} if job.instruction else None
@@ -92,14 +115,29 @@ def replay(
                 label, executed = expert.act(obs, info)
                 if k % every == 0:
                     expert_w.append(wrench(label))
-                    policy_w.append(wrench(first_action(policy, obs, info, job.seed + k)))
+                    seed = job.seed + k
+                    answers = np.array(
+                        [
+                            wrench(first_action(policy, obs, info, seed + j * SAMPLE_SEED_STRIDE))
+                            for j in range(samples)
+                        ]
+                    )
+                    policy_w.append(answers[0])
+                    mean_w.append(answers.mean(axis=0))
+                    spread.append(answers.std(axis=0))
                 obs, _r, terminated, truncated, info = env.step(executed)
                 if terminated or truncated:
                     break
     finally:
         worker.close_env()
-    table = axis_table(np.array(expert_w), np.array(policy_w), float(QUADRATIC_DAMPING[5]))
-    return {"policy": policy_spec, "task": task, "queries": len(expert_w), "axes": table}
+    yaw_damping = float(QUADRATIC_DAMPING[5])
+    table = axis_table(np.array(expert_w), np.array(policy_w), yaw_damping)
+    out = {"policy": policy_spec, "task": task, "queries": len(expert_w), "axes": table}
+    if samples > 1:
+        out["samples"] = samples
+        out["spread"] = dict(zip(AXES, np.round(np.mean(spread, axis=0), 4).tolist(), strict=True))
+        out["mean_of_samples"] = axis_table(np.array(expert_w), np.array(mean_w), yaw_damping)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -109,18 +147,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trials", type=int, default=4)
     ap.add_argument("--steps", type=int, default=120, help="control steps of each expert rollout")
     ap.add_argument("--every", type=int, default=10, help="query the policy every this many steps")
+    ap.add_argument("--samples", type=int, default=1, help="answers per queried state (sampling spread)")
     ap.add_argument("--image-size", type=int, default=64)
     ap.add_argument("--no-cameras", action="store_true", help="state-only policies (expert, random)")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
-    if args.every < 1 or args.steps < 1 or args.trials < 1:
-        ap.error("--trials, --steps and --every must be at least 1")
+    if min(args.every, args.steps, args.trials, args.samples) < 1:
+        ap.error("--trials, --steps, --every and --samples must be at least 1")
     import torch
 
     torch.set_num_threads(args.threads)
-    result = replay(
-        args.policy, args.task, args.trials, args.steps, args.every, args.image_size, not args.no_cameras
-    )
+    try:
+        result = replay(
+            args.policy,
+            args.task,
+            args.trials,
+            args.steps,
+            args.every,
+            args.image_size,
+            not args.no_cameras,
+            args.samples,
+        )
+    except ValueError as err:
+        ap.error(str(err))
     print(json.dumps(result), flush=True)
     return 0
 

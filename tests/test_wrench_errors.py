@@ -36,3 +36,24 @@ def test_the_expert_matches_itself_and_random_does_not(capsys):
     assert expert["axes"]["X"]["expert_abs"] > 1.0  # the expert does thrust: the check is not vacuous
     assert all(row["error_abs"] > 0.0 for row in rand["axes"].values())
     assert rand["axes"]["N"]["yaw_rate_deg_s"] > 10.0
+
+
+def test_samples_measure_the_sampling_spread(tmp_path, capsys, one_torch_thread):
+    """Asked several times at each state, a flow-matching policy (a tiny random U0) spreads on every axis;
+    one answer reports no spread; a policy that re-plans from the true state cannot be re-asked."""
+    from sim_eval.testing import tiny_u0_checkpoint
+
+    ckpt = tmp_path / "u0"
+    tiny_u0_checkpoint(ckpt)
+    args = ["FollowBoat", "--trials", "1", "--steps", "20", "--every", "5"]
+    assert wrench_errors.main([str(ckpt), *args, "--samples", "3"]) == 0
+    assert wrench_errors.main(["random", *args, "--no-cameras"]) == 0
+    sampled, single = (json.loads(line) for line in capsys.readouterr().out.splitlines())
+    assert sampled["samples"] == 3 and sampled["queries"] == 4
+    assert all(v > 0.0 for v in sampled["spread"].values())
+    assert set(sampled["mean_of_samples"]) == set(wrench_errors.AXES)
+    assert "spread" not in single and "mean_of_samples" not in single
+    for bad in (["expert", "--samples", "2", "--no-cameras"], ["random", "--samples", "0", "--no-cameras"]):
+        with pytest.raises(SystemExit):
+            wrench_errors.main([bad[0], *args, *bad[1:]])
+    assert "re-plans from the true state" in capsys.readouterr().err
