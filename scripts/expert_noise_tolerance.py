@@ -27,6 +27,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
+from wrench_errors import start_expert_trial  # noqa: E402  (scripts/, next to this file)
 
 AXES = ("X", "Y", "Z", "K", "M", "N")
 POLICY_ERROR = (19.9, 6.6, 2.2, 0.15, 0.11, 0.29)  # mean |error|, N and N·m (docs/study/levers.md)
@@ -37,7 +38,6 @@ def noisy_trials(task: str, scale: float, std: np.ndarray, trials: int, hold: in
     from sim_eval.config import EvalConfig
     from sim_eval.runner import plan_jobs
     from usim import make
-    from usim.experts import make_expert
     from usim.robot.allocation import ThrustAllocator
     from usim.sensors.layout import ACTION_FIELDS
 
@@ -48,10 +48,7 @@ def noisy_trials(task: str, scale: float, std: np.ndarray, trials: int, hold: in
     outcomes = []
     try:
         for job in jobs:
-            options = {"instruction": job.instruction} if job.instruction else None
-            obs, info = env.reset(seed=job.seed, options=options)
-            expert = make_expert(env, noise=False, seed=job.seed)
-            expert.reset(obs, info)
+            obs, info, expert = start_expert_trial(env, job)
             rng = np.random.default_rng([job.seed, 0x401])
             noise, steps, done = np.zeros(6), 0, False
             while not done:

@@ -65,6 +65,17 @@ def axis_table(expert: np.ndarray, policy: np.ndarray, yaw_quadratic_damping: fl
     return out
 
 
+def start_expert_trial(env, job):
+    """Reset ``env`` to sim_eval's trial ``job`` (seed, instruction) with the task's noise-free expert."""
+    from usim.experts import make_expert
+
+    options = {"instruction": job.instruction} if job.instruction else None
+    obs, info = env.reset(seed=job.seed, options=options)
+    expert = make_expert(env, noise=False, seed=job.seed)
+    expert.reset(obs, info)
+    return obs, info, expert
+
+
 SAMPLE_SEED_STRIDE = 100_003  # sampling seeds of the extra answers: seed + j * stride, j = 1 .. K-1
 
 
@@ -80,7 +91,6 @@ def replay(
 ) -> dict:
     from sim_eval.config import EvalConfig
     from sim_eval.runner import TrialWorker, plan_jobs
-    from usim.experts import make_expert
     from usim.robot.allocation import ThrustAllocator
     from usim.robot.params import QUADRATIC_DAMPING
     from usim.sensors.layout import ACTION_FIELDS
@@ -104,10 +114,7 @@ def replay(
     expert_w, policy_w, mean_w, spread = [], [], [], []
     try:
         for job in jobs:
-            options = {"instruction": job.instruction} if job.instruction else None
-            obs, info = env.reset(seed=job.seed, options=options)
-            expert = make_expert(env, noise=False, seed=job.seed)
-            expert.reset(obs, info)
+            obs, info, expert = start_expert_trial(env, job)
             policy.reset()
             if hasattr(policy, "begin_trial"):
                 policy.begin_trial(env, obs, info, job.seed)
