@@ -598,8 +598,11 @@ class Study:
         checkpoint resumes from its last one (``--resume`` reads the rest from that checkpoint's config)."""
         run = self.lerobot_run(model)
         last = run / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+        # data loader processes: how to run, not what (lerobot's sampler draws the batches in the main
+        # process), so a resumed run may take another number than the one it started with
+        workers = f"--num_workers={int(self.cfg.run.get('lerobot_workers', 0))}"
         if last.exists():
-            return ["-m", "lerobot.scripts.lerobot_train", "--resume=true", f"--config_path={last}"]
+            return ["-m", "lerobot.scripts.lerobot_train", "--resume=true", f"--config_path={last}", workers]
         if run.exists():  # started but never checkpointed: lerobot-train refuses an existing output_dir
             shutil.rmtree(run)
         from lerobot_env_usim.split import split_episodes
@@ -616,7 +619,7 @@ class Study:
             "--policy.device=cpu",
             "--policy.push_to_hub=false",
             "--wandb.enable=false",
-            "--num_workers=0",
+            workers,
             f"--steps={steps}",
             f"--batch_size={int(t.batch_size)}",
             f"--seed={int(self.cfg.seed)}",

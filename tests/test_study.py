@@ -250,6 +250,7 @@ def test_lerobot_train_command_same_data_budget_seed_and_resume(tmp_path):
     assert s._lerobot_train_args("lerobot_act")[2:] == [
         "--resume=true",
         f"--config_path={last / 'train_config.json'}",
+        "--num_workers=0",  # how to run, not what: a resumed run takes the preset's, not its first one's
     ]
     # its own options are part of the trained model's key; train.py overrides are not
     other = study.Study(

@@ -58,6 +58,9 @@ eval:                          # python -m sim_eval, each model in its paper con
 run:                           # how to run, not what: not part of the identity
   workers: 2                   # collection and evaluation processes
   train_threads: 2             # torch intra-op threads while training (stages run one at a time)
+  # lerobot-train's data loader processes (lerobot_act). 0 on 2 cores: with 1, the decoding process
+  # slowed the update 0.57 -> 1.00 s a step (31 against 40 samples/s, 2026-12-25); more cores, raise it
+  lerobot_workers: 0
   eval_threads: 1              # OMP/MKL threads of evaluation and APE processes (0 = torch's default)
   videos: 1                    # recorded trials per task
   nice: 0
