@@ -3,7 +3,9 @@
 Observation (DESIGN.md "One observation format"): ``observation.images.<camera>`` uint8 H×W×3 for the
 robot's two cameras, ``observation.state`` float32 (29,), ``task`` the episode's instruction. Ground truth
 goes to ``info`` only. Action: ``Box(-1, 1, (13,))`` — 5 joint targets (linear over each joint's range;
-ignored on the stereo robot) then 8 thruster commands (PWM = 1500 + 400·u). Out-of-range values are clipped;
+ignored on the stereo robot) then 8 thruster commands (PWM = 1500 + 400·u; with ``control_mode="damped"`` a
+pilot's commands, to which the flight controller adds velocity damping: ``usim.robot.control_modes``).
+Out-of-range values are clipped;
 a wrong shape or a non-finite value raises ``ValueError``.
 """
 
@@ -17,8 +19,9 @@ import numpy as np
 from gymnasium import spaces
 
 from usim.physics.hydro import CurrentParams
+from usim.robot.control_modes import CONTROL_MODES, DampedControl
 from usim.robot.frames import quat_to_mat
-from usim.sensors.layout import ACTION_DIM, STATE_DIM
+from usim.sensors.layout import ACTION_DIM, ACTION_FIELDS, STATE_DIM
 from usim.sim import SimConfig, Simulator, relative_pose
 from usim.tasks.base import Task, TaskStatus, get_task
 
@@ -49,7 +52,10 @@ class UsimEnv(gym.Env):
         underwater_optics: bool = True,
         build_seed: int = 0,
         current: CurrentParams | None = None,
+        control_mode: str = "manual",
     ):
+        if control_mode not in CONTROL_MODES:
+            raise ValueError(f"unknown control_mode {control_mode!r}; valid: {', '.join(CONTROL_MODES)}")
         task = task_id if isinstance(task_id, Task) else get_task(task_id)()
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -58,6 +64,9 @@ class UsimEnv(gym.Env):
         self.render_mode = render_mode
         self.render_size = render_size
         self.use_cameras = cameras
+        self.control_mode = control_mode
+        self._damped = DampedControl() if control_mode == "damped" else None
+        self._last_state: np.ndarray | None = None
         self.max_duration_s = float(max_duration_s or task.max_duration_s)
         cfg = SimConfig(
             physics_hz=physics_hz,
@@ -120,6 +129,9 @@ class UsimEnv(gym.Env):
 
     def step(self, action):
         a = Simulator.validate_action(action)
+        if self._damped is not None:  # the flight controller reads the state the policy was given
+            a = a.copy()
+            a[ACTION_FIELDS["pwm"]] = self._damped.apply(a[ACTION_FIELDS["pwm"]], self._last_state)
         self.sim.step(a)
         pos = self.sim.robot_pose()[0]
         self._path_length += float(np.linalg.norm(pos - self._last_pos))
@@ -159,7 +171,7 @@ class UsimEnv(gym.Env):
         if self.use_cameras:
             for name, img in self.sim.render_cameras().items():
                 obs[f"observation.images.{name}"] = img
-        obs["observation.state"] = self.sim.state_vector()
+        obs["observation.state"] = self._last_state = self.sim.state_vector()
         obs["task"] = self._instruction
         return obs
 
