@@ -47,6 +47,8 @@ LEROBOT_MODELS = ROOT / "recipes" / "lerobot"  # study rows trained by lerobot-t
 STAGES = ("collect", "train", "offline", "eval", "report")
 SIM_SOURCES = ("usim",)  # the simulator, whose code decides what data and trials are
 MODEL_SOURCES = ("u0", "baselines")  # the models and their training loop
+PILOT_LABELS = ROOT / "scripts" / "pilot_labels.py"  # relabels the data for a non-manual control mode
+PILOT_LABELS_MARKER = "meta/control_mode.json"  # written last by pilot_labels.py: a complete relabelling
 
 
 class StudyError(RuntimeError):
@@ -155,6 +157,12 @@ def load_study(preset: str, overrides: list[str]) -> DictConfig:
                 f"stage config: {section} names {bad}, not a study model; valid: {available_models()}"
             )
     check_eval_modes(cfg)
+    from usim.robot.control_modes import CONTROL_MODES as VEHICLE_MODES
+
+    if cfg.control_mode not in VEHICLE_MODES:
+        raise StudyError(
+            f"stage config: control_mode={cfg.control_mode!r} is unknown; valid: {', '.join(VEHICLE_MODES)}"
+        )
     return cfg
 
 
@@ -238,11 +246,21 @@ def identity(cfg: DictConfig, sim: str) -> dict[str, Any]:
         ev.pop("mode", None)
     if "ensemble" not in (ev.get("mode") or {}).values():
         ev.pop("ensemble_coeff", None)
+    if plain.get("control_mode") == "manual":  # the paper's vehicle: presets hash as before the key
+        plain.pop("control_mode")
     ident = {"study": plain, "sim": sim}
     lerobot = {m: lerobot_spec(m) for m in cfg.models if is_lerobot(m)}
     if lerobot:  # a lerobot row's training options are part of what the study is (only when present,
         ident["lerobot"] = lerobot  # so studies without one keep their folder)
     return ident
+
+
+def policy_data(data: Path, control_mode: str) -> Path:
+    """The dataset the models learn from: the collected one, or its relabelling for a control mode (keyed
+    by the relabelling script too, so an edit of it relabels afresh)."""
+    if control_mode == "manual":
+        return data
+    return data.with_name(f"{data.name}-{control_mode}-{_files_digest([PILOT_LABELS])[:6]}")
 
 
 def data_identity(cfg: DictConfig, sim: str) -> dict[str, Any]:
@@ -283,6 +301,7 @@ class Study:
         self.out = Path(out)
         self.dir = Path(out) / f"{cfg.name}-{_digest(self.ident)}"
         self.data = Path(out) / f"data-{_digest(data_identity(cfg, sim))}"
+        self.policy_data = policy_data(self.data, cfg.control_mode)
         self.stages_file = self.dir / "stages.json"
         # Each model's code fingerprint is taken once per driver run (when its first stage needs it), so an
         # edit of u0/ while a model trains cannot send its offline and eval stages to another folder.
@@ -309,6 +328,8 @@ class Study:
         self.argv, self.log, self.ident = argv, log, meta["identity"]
         self.dir = Path(folder).resolve()
         self.out, self.data = self.dir.parent, Path(meta["data"])
+        self.cfg.setdefault("control_mode", "manual")
+        self.policy_data = policy_data(self.data, self.cfg.control_mode)
         self.stages_file = self.dir / "stages.json"
         self._fingerprints = {}
         return self
@@ -460,6 +481,7 @@ class Study:
             self.log(f"=== collect: {self.data} is complete, skipped")
             if not self.done("collect"):
                 self._record("collect", 0.0, (os.getloadavg()[0],) * 2, True, "(shared dataset)")
+            self.relabel()
             return
         c = self.cfg.collect
         args = [
@@ -480,20 +502,32 @@ class Study:
             args.append("resume=true")
         _write_json(self.data.with_name(self.data.name + ".json"), data_identity(self.cfg, self.ident["sim"]))
         self.run("collect", args)
+        self.relabel()
+
+    def relabel(self) -> None:
+        """Part of the collect stage in a non-manual control mode: the collected thruster commands become
+        the pilot commands of that mode (``scripts/pilot_labels.py``) in ``data-<key>-<mode>/``, which
+        every model trains and is scored offline on. The collection itself is shared with the manual
+        studies; the relabelled copy is written whole or not at all."""
+        if self.policy_data == self.data or (self.policy_data / PILOT_LABELS_MARKER).exists():
+            return
+        args = [str(PILOT_LABELS), str(self.data), str(self.policy_data)]
+        self.run(f"collect/{self.cfg.control_mode}", args)
 
     def _require_data(self, stage: str) -> None:
-        if not (self.data / "meta" / "split.json").exists():
-            raise StudyError(
-                f"stage {stage}: dataset {self.data} is missing or incomplete; run the collect stage first "
-                f"(`{self.resume_hint()}`, or with stages=collect)"
-            )
+        for data in dict.fromkeys((self.data, self.policy_data)):
+            if not (data / "meta" / "split.json").exists():
+                raise StudyError(
+                    f"stage {stage}: dataset {data} is missing or incomplete; run the collect stage first "
+                    f"(`{self.resume_hint()}`, or with stages=collect)"
+                )
 
     def train_dir(self, model: str) -> Path:
         """Keyed by what decides the weights only (data, seed, budget, overrides), so studies that differ
         in evaluation alone (e.g. actions per inference) share the trained models."""
         t = self.cfg.train
         key = {
-            "data": self.data.name,
+            "data": self.policy_data.name,
             "seed": self.cfg.seed,
             "steps": t.steps,
             "batch_size": t.batch_size,
@@ -543,7 +577,7 @@ class Study:
         args = [
             "train.py",
             f"recipe={model}",
-            f"data.root={self.data}",
+            f"data.root={self.policy_data}",
             f"output_dir={run_dir}",
             f"seed={self.cfg.seed}",
             f"train.steps={t.steps}",
@@ -570,7 +604,8 @@ class Study:
         ``meta/stats.json`` from the train split alone (``u0.training.data.split_stats``). lerobot-train fits
         its normaliser on ``stats.json``, which lerobot writes over every episode, test split included;
         every train.py model is fitted on the train split's stats, so the lerobot row is too."""
-        view = self.data.with_name(self.data.name + "-lerobot")
+        data = self.policy_data
+        view = data.with_name(data.name + "-lerobot")
         if (view / "meta" / "stats.json").exists():
             return view
         from u0.training.data import split_stats
@@ -579,15 +614,15 @@ class Study:
         for stale in (tmp, view):  # a half-built view (no stats.json) is rebuilt
             shutil.rmtree(stale, ignore_errors=True)
         (tmp / "meta").mkdir(parents=True)
-        for entry in self.data.iterdir():
+        for entry in data.iterdir():
             if entry.name != "meta":
                 (tmp / entry.name).symlink_to(entry.resolve())
-        for entry in (self.data / "meta").iterdir():
+        for entry in (data / "meta").iterdir():
             if entry.name != "stats.json":
                 (tmp / "meta" / entry.name).symlink_to(entry.resolve())
         stats = {
             feature: {k: np.asarray(v).tolist() for k, v in values.items()}
-            for feature, values in split_stats(self.data, "train").items()
+            for feature, values in split_stats(data, "train").items()
         }
         (tmp / "meta" / "stats.json").write_text(json.dumps(stats, indent=2))
         os.replace(tmp, view)
@@ -614,7 +649,7 @@ class Study:
             "lerobot.scripts.lerobot_train",
             "--dataset.repo_id=local/usim",  # only a name: the data is read from --dataset.root
             f"--dataset.root={self.lerobot_data()}",
-            "--dataset.episodes=[" + ",".join(map(str, split_episodes(self.data, "train"))) + "]",
+            "--dataset.episodes=[" + ",".join(map(str, split_episodes(self.policy_data, "train"))) + "]",
             f"--policy.type={spec['policy_type']}",
             "--policy.device=cpu",
             "--policy.push_to_hub=false",
@@ -696,7 +731,7 @@ class Study:
         self._require_policy(stage, policy)
         o = self.cfg.offline
         spec = self.policy_spec(model, policy)
-        args = ["-m", "sim_eval.offline", f"policy={spec}", f"data.root={self.data}", "split=test"]
+        args = ["-m", "sim_eval.offline", f"policy={spec}", f"data.root={self.policy_data}", "split=test"]
         args += [f"out={out}", f"frame_stride={o.frame_stride}", f"max_frames={o.max_frames}"]
         if not self.adopt(stage, args, out, "offline.json"):
             self.run(stage, args)
@@ -716,6 +751,8 @@ class Study:
         args += [f"workers={r.workers}", f"env.image_size={self.cfg.image_size}", f"videos={r.videos}"]
         out = self.dir / "eval" / f"{model}{tag}"
         args += [f"max_steps={e.max_steps}", f"out={out}"]
+        if self.cfg.control_mode != "manual":  # the vehicle its labels were made for
+            args.append(f"env.control_mode={self.cfg.control_mode}")
         if e.execute_steps.get(model):  # 0 or null: the policy's own (all of its chunk)
             args.append(f"execute_steps={e.execute_steps[model]}")
         if model in e.mode:

@@ -326,6 +326,9 @@ def write_report(study) -> Path:
     if info:
         frames, episodes = info.get("total_frames", "?"), info.get("total_episodes", "?")
     t = cfg.train
+    relabelled = ""
+    if study.policy_data != study.data:
+        relabelled = f"; every model learns the relabelled data `{study.policy_data.name}`"
     md = [
         f"# The CPU reproduction study (preset `{cfg.name}`)",
         "",
@@ -344,6 +347,8 @@ def write_report(study) -> Path:
         f"{int(t.steps) * int(t.batch_size)} samples seen",
         f"- closed loop: {cfg.eval.trials} trials per task on the evaluation seeds, each model in its paper "
         "control loop (mode=auto)",
+        f"- vehicle: the `{cfg.get('control_mode', 'manual')}` control mode (`usim.robot.control_modes`)"
+        + relabelled,
         "",
         "## Time per stage",
         "",

@@ -229,6 +229,30 @@ def check_policy_spec(spec: str) -> None:
     check_checkpoint(spec)
 
 
+def check_vehicle_mode(spec: str, env: dict) -> None:
+    """A checkpoint trained on data relabelled for a control mode (``scripts/pilot_labels.py`` leaves
+    ``meta/control_mode.json``) drives the vehicle in that mode, and a manual one in manual: the other
+    way round its thruster commands mean something else and every trial fails quietly. Checked where
+    the checkpoint names its training data and that data is on this machine."""
+    if spec in ("random", "expert") or spec.startswith(("tcp://", "lerobot:")):
+        return
+    try:
+        saved = json.loads((Path(spec) / "config.json").read_text())
+        root = Path(saved["recipe"]["data"]["root"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return
+    if not (root / "meta" / "info.json").is_file():
+        return  # trained elsewhere: nothing to compare with
+    marker = root / "meta" / "control_mode.json"
+    trained = json.loads(marker.read_text())["control_mode"] if marker.is_file() else "manual"
+    asked = str(env.get("control_mode", "manual"))
+    if asked != trained:
+        raise ConfigError(
+            f"policy {spec} learned the thruster commands of the {trained!r} control mode (its data "
+            f"{root}), but the evaluation drives the vehicle in {asked!r}; pass env.control_mode={trained}"
+        )
+
+
 def policy_name(spec: str) -> str:
     """A short name for folder names and table rows."""
     if spec in ("random", "expert"):

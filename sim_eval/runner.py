@@ -31,7 +31,7 @@ from typing import Any
 from .config import EvalConfig, check_eval_config, loop_options
 from .loops import LoopSettings, instrument_env, run_trial
 from .metrics import summarise
-from .policies import build_policy, check_policy_spec, policy_fingerprint, policy_name
+from .policies import build_policy, check_policy_spec, check_vehicle_mode, policy_fingerprint, policy_name
 from .protocol import TrialJob, build_jobs, load_callable, load_instructions, select_tasks
 from .results import (
     TRIALS,
@@ -296,6 +296,7 @@ def run_eval(cfg: EvalConfig, log=print) -> dict[str, Any]:
     Raises ``SimulatorError`` (after writing the INCOMPLETE reports) if the simulator itself failed."""
     check_eval_config(cfg)
     check_policy_spec(cfg.policy)
+    check_vehicle_mode(cfg.policy, cfg.env)
     jobs, pool = plan_jobs(cfg)
     name = policy_name(cfg.policy)
     out = Path(cfg.out or f"results/{name}")

@@ -109,3 +109,28 @@ def test_pilot_labels_rewrites_actions_and_their_stats(tmp_path):
     assert json.loads((dst / "meta" / "control_mode.json").read_text())["control_mode"] == "damped"
     done = subprocess.run([sys.executable, "scripts/pilot_labels.py", str(src), str(dst)], cwd=ROOT, env=env)
     assert done.returncode != 0  # never over an existing dataset
+    _check_evaluation_refuses_the_other_mode(tmp_path, src, dst)
+
+
+def _check_evaluation_refuses_the_other_mode(tmp_path: Path, manual: Path, damped: Path) -> None:
+    """A real tiny checkpoint trained (by its recipe's record) on relabelled data is refused by
+    ``sim_eval`` in the manual vehicle, before any trial or results folder, and the other way round."""
+    import torch
+
+    from sim_eval.config import ConfigError, EvalConfig
+    from sim_eval.runner import run_eval
+    from u0 import U0Policy
+    from u0.testing import policy_config
+    from u0.training.data import dataset_stats
+
+    cfg = policy_config("u0_tiny", ())
+    cfg.pop("kind")
+    torch.manual_seed(0)
+    policy = U0Policy.from_dataset_stats(cfg, dataset_stats(damped))
+    for data, asked, want in ((damped, {}, "damped"), (manual, {"control_mode": "damped"}, "manual")):
+        ckpt = policy.save_pretrained(tmp_path / f"ckpt-{want}", recipe={"data": {"root": str(data)}})
+        out = tmp_path / f"eval-{want}"
+        run = EvalConfig(policy=str(ckpt), tasks="GotoChargeStation", trials="1", out=str(out), env=asked)
+        with pytest.raises(ConfigError, match=f"learned the thruster commands of the '{want}' control mode"):
+            run_eval(run, log=lambda s: None)
+        assert not out.exists()

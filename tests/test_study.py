@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -674,3 +675,57 @@ def test_killed_driver_stops_its_command_and_keeps_the_sessions_time(tmp_path):
         and rec["seconds"] == pytest.approx(session["seconds"], abs=0.1)
     )
     assert "interrupted after" in (study_dir / "logs" / "train_u0_tiny.log").read_text()
+
+
+def test_damped_control_mode_relabels_once_and_every_stage_uses_it(tmp_path, monkeypatch):
+    """``control_mode=damped``: the collection is the manual studies' own, relabelled once into its own
+    folder; training, the offline APE and lerobot-train read the relabelled copy and the closed loop
+    drives the damped vehicle. The default preset's identity does not name the key."""
+    from u0.testing import write_synthetic_dataset
+
+    def folder(*args):
+        return study.Study(study.load_study("micro", list(args)), tmp_path, [], log=lambda s: None)
+
+    manual, damped = folder(), folder("control_mode=damped")
+    assert "control_mode" not in study.identity(manual.cfg, "sim")["study"]
+    assert damped.dir != manual.dir and damped.data == manual.data
+    assert manual.policy_data == manual.data
+    assert damped.policy_data.name.startswith(damped.data.name + "-damped-")
+    assert damped.train_dir("u0_tiny") != manual.train_dir("u0_tiny")
+    with pytest.raises(study.StudyError, match="control_mode='dampd' is unknown; valid: manual, damped"):
+        study.load_study("micro", ["control_mode=dampd"])
+
+    write_synthetic_dataset(damped.data, num_episodes=3, episode_length=6, image_size=16, test_episodes=(1,))
+    with pytest.raises(study.StudyError, match=r"stage train/u0_tiny: dataset .*-damped-.* is missing"):
+        damped._require_data("train/u0_tiny")
+    (damped.data / "README.md").write_text("data card")  # what a finished usim.collect leaves last
+    damped.collect()  # the data is complete: only the relabelling runs, for real
+    assert damped.records()["collect/damped"]["done"]
+    assert (damped.policy_data / study.PILOT_LABELS_MARKER).exists()
+    src = pq.read_table(next((damped.data / "data").rglob("*.parquet")))
+    dst = pq.read_table(next((damped.policy_data / "data").rglob("*.parquet")))
+    assert src["observation.state"].to_pylist() == dst["observation.state"].to_pylist()
+    assert src["action"].to_pylist() != dst["action"].to_pylist()  # the thruster commands relabelled
+    ran: list[str] = []
+    monkeypatch.setattr(damped, "run", lambda stage, args, done=True: ran.append(stage))
+    damped.collect()
+    assert ran == []  # relabelled once
+
+    calls: dict[str, list[str]] = {}
+    monkeypatch.setattr(damped, "run", lambda stage, args, done=True: calls.setdefault(stage, args))
+    assert f"data.root={damped.policy_data}" in damped._train_args("u0_tiny", None)
+    pol = damped.policy_dir("u0_tiny")
+    pol.mkdir(parents=True)
+    (pol / "model.safetensors").write_bytes(b"")
+    damped.offline("u0_tiny")
+    damped.evaluate("u0_tiny")
+    assert f"data.root={damped.policy_data}" in calls["offline/u0_tiny"]
+    assert "env.control_mode=damped" in calls["eval/u0_tiny"]
+    monkeypatch.setattr(manual, "run", lambda stage, args, done=True: calls.setdefault("manual", args))
+    mpol = manual.policy_dir("u0_tiny")
+    mpol.mkdir(parents=True)
+    (mpol / "model.safetensors").write_bytes(b"")
+    manual.evaluate("u0_tiny")
+    assert not any(a.startswith("env.control_mode") for a in calls["manual"])
+    view = damped.lerobot_data()
+    assert (view / "data").resolve() == (damped.policy_data / "data").resolve()

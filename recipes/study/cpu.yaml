@@ -5,6 +5,12 @@
 name: cpu
 seed: 0
 image_size: 64                 # camera images (collection and evaluation alike)
+# What the eight thruster commands mean (usim.robot.control_modes): manual = the paper's action, straight to
+# the thrusters; damped = a pilot's commands, to which the vehicle's flight controller adds the experts'
+# velocity damping (as ArduSub on a BlueROV2). In damped, the collected data is relabelled once
+# (scripts/pilot_labels.py, into data-<key>-damped-<hash>/), every model learns and is scored offline on
+# the relabelled copy and drives the damped vehicle in closed loop (docs/study/levers.md, 22nd sitting)
+control_mode: manual
 collect:                       # python -m usim.collect
   preset: usim_cpu             # 1138 episodes over all twenty tasks in the paper's category shares
   tasks: null                  # null = all of the preset's
