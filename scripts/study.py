@@ -506,9 +506,10 @@ class Study:
 
     def relabel(self) -> None:
         """Part of the collect stage in a non-manual control mode: the collected thruster commands become
-        the pilot commands of that mode (``scripts/pilot_labels.py``) in ``data-<key>-<mode>/``, which
-        every model trains and is scored offline on. The collection itself is shared with the manual
-        studies; the relabelled copy is written whole or not at all."""
+        the pilot commands of that mode (``scripts/pilot_labels.py``) in
+        ``data-<key>-<mode>-<script hash>/``, which every model trains and is scored offline on. The
+        collection itself is shared with the manual studies; the relabelled copy is written whole or not
+        at all."""
         if self.policy_data == self.data or (self.policy_data / PILOT_LABELS_MARKER).exists():
             return
         args = [str(PILOT_LABELS), str(self.data), str(self.policy_data)]
